@@ -55,8 +55,10 @@ __all__ = [
     "RunLogs",
     "batch_curve",
     "collect",
+    "guard_route_cvar_bound",
     "main",
     "read_monitor",
+    "route_threshold",
     "steps_to_threshold",
     "t_interval",
     "update_index",
@@ -95,7 +97,16 @@ ALGO_LABELS = {
     "cvar_pg": "CVaR-PG",
     "mix_cvar_pg": "MIX",
     "ppo": "Expected value (PPO)",
+    # With invalid-action masking (sb3-contrib), as the paper's reference code on the grid envs.
+    "maskable_capped_ppo": "Return Capping, masked",
+    "maskable_cvar_ppo": "CVaR-PPO, masked",
+    "maskable_cvar_pg": "CVaR-PG, masked",
+    "ppo_mask": "Expected value (PPO), masked",
 }
+
+#: Algorithms with invalid-action masking (their own figure), and the Return Capping ones (minimum-cap figure).
+MASKED_ALGOS = ("maskable_capped_ppo", "maskable_cvar_ppo", "maskable_cvar_pg", "ppo_mask")
+CAPPED_ALGOS = ("capped_ppo", "maskable_capped_ppo")
 
 SUMMARY_COLUMNS = ["env", "algo", "min_cap", "seed", "env_steps", "final_batch_cvar", "final_eval_cvar", "alpha"]
 EXTRA_COLUMNS = ["variant", "last10_batch_cvar", "n_updates", "wall_time_s", "steps_per_s", "optimum", "reached_optimum"]
@@ -193,6 +204,47 @@ def reach_threshold(optimum: float, fraction: float = 0.9) -> float:
     :param fraction: 0.9 for "90% of the optimum" (for a negative optimum: within 10% of its magnitude).
     """
     return optimum - (1.0 - fraction) * abs(optimum)
+
+
+def guard_route_cvar_bound(alpha: float, env_kwargs: dict | None = None) -> float:
+    """
+    An upper bound on CVaR_α of any policy of the continuous Guarded Maze that always takes the short route through
+    the guard: at best the 6-step path (return ``goal - 5 · step penalty``) minus the guard cost, which is charged
+    with probability ``guard_prob``; when ``guard_prob ≥ α`` the worst α of episodes all pay it, and for an
+    ``Exponential(mean m)`` cost the worst ``α / guard_prob`` fraction of costs averages ``m (1 + ln(guard_prob / α))``.
+    (Paper variant, α = 0.05: ``11 - 32 (1 + ln 4) = -65.4``; reference-code variant, fixed cost 64: ``-53``.)
+
+    :param alpha: CVaR level.
+    :param env_kwargs: The run's env keyword arguments (``guard_prob``, ``guard_cost_mean``, ``fixed_guard_cost``,
+        ``goal_reward``, ``step_penalty``); missing ones take the env's defaults.
+    :return: The bound, or NaN when ``guard_prob < α`` (the guard need not appear in the worst α at all).
+    """
+    kwargs = env_kwargs or {}
+    guard_prob = float(kwargs.get("guard_prob", 0.2))
+    if guard_prob < alpha:
+        return math.nan
+    best_path = float(kwargs.get("goal_reward", 16.0)) - 5 * float(kwargs.get("step_penalty", 1.0))
+    fixed = kwargs.get("fixed_guard_cost")
+    tail_mean = float(kwargs.get("guard_cost_mean", 32.0)) * (1 + math.log(guard_prob / alpha))
+    cost = float(fixed) if fixed is not None else tail_mean
+    return best_path - cost
+
+
+def route_threshold(env: str, alpha: float, env_kwargs: dict | None = None) -> float:
+    """
+    For an env without an exact optimum, the CVaR above which a run counts as having found the risk-avoiding route.
+
+    Continuous Guarded Maze: halfway between :func:`guard_route_cvar_bound` and 0 (the guard-avoiding route ends at
+    about 16 - 13 = 3 minus noise-induced detours; the paper puts its VaR at -3.7), so a policy above it cannot be
+    walking through the guard. NaN for other envs.
+
+    :param env: Env id.
+    :param alpha: CVaR level.
+    :param env_kwargs: The run's env keyword arguments.
+    """
+    if env == "CappedGuardedMaze-v0":
+        return guard_route_cvar_bound(alpha, env_kwargs) / 2
+    return math.nan
 
 
 def steps_to_threshold(env_steps: np.ndarray, batch_cvar: np.ndarray, threshold: float, window: int = SMOOTHING) -> float:
@@ -317,7 +369,8 @@ def analyse_run(run: RunLogs) -> tuple[dict, pd.DataFrame] | None:
     if curve.empty:
         return None
     optimum = exact_optimum(run.env, alpha)
-    threshold = reach_threshold(optimum) if math.isfinite(optimum) else math.nan
+    env_kwargs = config.get("env_kwargs") if isinstance(config.get("env_kwargs"), dict) else None
+    threshold = reach_threshold(optimum) if math.isfinite(optimum) else route_threshold(run.env, alpha, env_kwargs)
     env_steps = int(curve["env_steps"].iloc[-1])
     final = float(curve["batch_cvar"].iloc[-1])
     wall = float(run.done["wall_time_s"]) if run.done else math.nan
@@ -437,22 +490,28 @@ def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
     alpha = ENV_ALPHA.get(env, math.nan)
     optimum = exact_optimum(env, alpha) if math.isfinite(alpha) else math.nan
     written = []
+    defaults = env_curves[env_curves["variant"] == "default"]
+    masked = defaults["algo"].isin(MASKED_ALGOS)
     panels = [
-        ("algorithms", env_curves[env_curves["variant"] == "default"], "algo"),
-        ("min_caps", env_curves[env_curves["algo"] == "capped_ppo"], "min_cap"),
+        ("algorithms", defaults[~masked], "algorithms"),
+        ("algorithms_masked", defaults[masked], "algorithms with invalid-action masking"),
+        ("min_caps", env_curves[env_curves["algo"].isin(CAPPED_ALGOS)], "Return Capping, minimum caps"),
     ]
-    for name, data, by in panels:
+    for name, data, title in panels:
         if data.empty:
             continue
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        by = "algo" if name != "min_caps" else ["algo", "min_cap"]
         for key, group in data.groupby(by, sort=True):
-            label = ALGO_LABELS.get(str(key), str(key)) if by == "algo" else f"min cap {key:g}"
+            if name == "min_caps":
+                label = f"{ALGO_LABELS.get(key[0], key[0])}, min cap {key[1]:g}"
+            else:
+                label = ALGO_LABELS.get(str(key), str(key))
             _plot_band(ax, group, label)
         if math.isfinite(optimum):
             ax.axhline(optimum, color="k", linestyle="--", linewidth=1, label=f"exact optimum {optimum:.3g}")
         ax.set_xlabel("env steps")
         ax.set_ylabel(f"CVaR$_{{{alpha:g}}}$ of the update's episodes")
-        title = "algorithms" if name == "algorithms" else "Return Capping, minimum caps"
         ax.set_title(f"{env}: {title} (mean ± 95% CI)")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
@@ -524,7 +583,10 @@ def write_results_md(
         "over seeds. *Paper* is the paper's final value read from its figures (baseline variant only).",
         "*Optimum* is the exact optimal CVaR (`sb3_cvar.exact`) where it exists; a seed *reaches* it when its final",
         "batch CVaR ≥ opt − 0.1·|opt|; *steps to 90%* is the median over seeds of the first update at which the",
-        f"mean of {SMOOTHING} consecutive batch CVaRs crosses that threshold. Env steps/s per core: env steps over",
+        f"mean of {SMOOTHING} consecutive batch CVaRs crosses that threshold. The continuous maze has no exact optimum:",
+        "a seed *reaches* the guard-avoiding route when its final batch CVaR is above half the best CVaR any policy",
+        "through the guard can have (`route_threshold`; −32.7 at the paper's guard), and *steps to 90%* is the first",
+        "update at which the smoothed batch CVaR crosses that line. Env steps/s per core: env steps over",
         "the run's wall time (one process, one thread, start-up included, on a shared machine).",
         "",
         "## Final CVaR per (env, algorithm, minimum cap)",

@@ -57,7 +57,7 @@ MIN_CAPS: dict[str, tuple[float, ...]] = {
 }
 
 #: Algorithms that take a ``min_cap`` (only these get minimum-cap variants).
-CAPPED_ALGOS = ("capped_ppo",)
+CAPPED_ALGOS = ("capped_ppo", "maskable_capped_ppo")
 
 DEFAULT_ENVS = ("CappedBetting-v0",)
 DEFAULT_ALGOS = ("capped_ppo", "cvar_ppo", "ppo")

@@ -4,8 +4,8 @@ from sb3_cvar import envs  # noqa: F401  (registers the environments with Gymnas
 from sb3_cvar.capped_ppo import CappedPPO, MaskableCappedPPO
 from sb3_cvar.common.risk import cvar, var
 from sb3_cvar.common.wrappers import CumulativeReturnObservation
-from sb3_cvar.cvar_pg import CVaRPG
-from sb3_cvar.cvar_ppo import CVaRPPO
+from sb3_cvar.cvar_pg import CVaRPG, MaskableCVaRPG
+from sb3_cvar.cvar_ppo import CVaRPPO, MaskableCVaRPPO
 from sb3_cvar.mix import MixCVaRPG
 
 __version__ = "0.1.0"
@@ -15,6 +15,8 @@ __all__ = [
     "CVaRPPO",
     "CappedPPO",
     "CumulativeReturnObservation",
+    "MaskableCVaRPG",
+    "MaskableCVaRPPO",
     "MaskableCappedPPO",
     "MixCVaRPG",
     "__version__",

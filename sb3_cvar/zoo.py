@@ -17,24 +17,32 @@ from types import ModuleType
 from typing import Any
 
 import yaml
+from sb3_contrib import MaskablePPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_cvar.capped_ppo import CappedPPO, MaskableCappedPPO
-from sb3_cvar.cvar_pg import CVaRPG
-from sb3_cvar.cvar_ppo import CVaRPPO
+from sb3_cvar.cvar_pg import CVaRPG, MaskableCVaRPG
+from sb3_cvar.cvar_ppo import CVaRPPO, MaskableCVaRPPO
 from sb3_cvar.mix import MixCVaRPG
 from sb3_cvar_zoo_hook import when_imported
 
-__all__ = ["HYPERPARAMS_DIR", "ZOO_ALGOS", "default_config", "register_with_zoo"]
+__all__ = ["CONTRIB_ZOO_ALGOS", "HYPERPARAMS_DIR", "ZOO_ALGOS", "default_config", "register_with_zoo"]
 
 #: RL Zoo ``--algo`` names of this package's algorithms.
 ZOO_ALGOS: dict[str, type[BaseAlgorithm]] = {
     "capped_ppo": CappedPPO,
     "maskable_capped_ppo": MaskableCappedPPO,
     "cvar_ppo": CVaRPPO,
+    "maskable_cvar_ppo": MaskableCVaRPPO,
     "cvar_pg": CVaRPG,
+    "maskable_cvar_pg": MaskableCVaRPG,
     "mix_cvar_pg": MixCVaRPG,
 }
+
+#: Algorithms this package's baselines need that RL Zoo 2.9 does not list: sb3-contrib's MaskablePPO, under the
+#: name older zoo versions used (expected-value PPO with invalid-action masking; rows in ``ppo_mask.yml``).
+#: Added only if the zoo has no entry of that name.
+CONTRIB_ZOO_ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo_mask": MaskablePPO}
 
 #: The RL Zoo YAML files shipped with the package (``hyperparams/`` in the repository).
 HYPERPARAMS_DIR = Path(str(importlib.resources.files("sb3_cvar.hyperparams")))
@@ -93,13 +101,14 @@ def _patch_experiment_manager(module: ModuleType) -> None:
 
 def register_with_zoo() -> None:
     """
-    Make RL Zoo know ``capped_ppo``, ``maskable_capped_ppo``, ``cvar_ppo``, ``cvar_pg``, ``mix_cvar_pg`` and this
-    package's hyperparameter files (idempotent).
+    Make RL Zoo know ``capped_ppo``, ``maskable_capped_ppo``, ``cvar_ppo``, ``maskable_cvar_ppo``, ``cvar_pg``,
+    ``maskable_cvar_pg``, ``mix_cvar_pg`` (and sb3-contrib's ``ppo_mask`` if the zoo lacks it) and this package's
+    hyperparameter files (idempotent).
 
     Called automatically when ``rl_zoo3`` is imported; call it yourself only if the ``.pth`` hook is switched off.
     """
     from rl_zoo3.utils import ALGOS
 
-    for name, algo_class in ZOO_ALGOS.items():
+    for name, algo_class in {**ZOO_ALGOS, **CONTRIB_ZOO_ALGOS}.items():
         ALGOS.setdefault(name, algo_class)
     when_imported("rl_zoo3.exp_manager", _patch_experiment_manager)

@@ -47,6 +47,28 @@ class ScriptedRewardEnv(gym.Env):
         return self._obs(), reward, self.t >= len(rewards), False, {}
 
 
+
+class MaskedScriptedEnv(ScriptedRewardEnv):
+    """
+    A :class:`ScriptedRewardEnv` with three actions and sb3-contrib's ``action_masks()``: action 0 and 2 are always
+    allowed, action 1 only at even steps within an episode (so masks vary from step to step).
+
+    :param episodes: Reward sequence of each scripted episode.
+    """
+
+    def __init__(self, episodes: list[list[float]]) -> None:
+        super().__init__(episodes, n_actions=3)
+
+    def action_masks(self) -> np.ndarray:
+        return np.array([True, self.t % 2 == 0, True])
+
+
+def expected_masks(observations: np.ndarray) -> np.ndarray:
+    """:return: The action masks of :class:`MaskedScriptedEnv` at these observations (``t = 10 * obs[..., 0]``)."""
+    t = np.rint(10 * observations[..., 0]).astype(int)
+    return np.stack([np.ones_like(t), t % 2 == 0, np.ones_like(t)], axis=-1).astype(np.float32)
+
+
 def reward_stream(episodes: list[list[float]], n_steps: int) -> list[tuple[int, int, float]]:
     """
     The first ``n_steps`` transitions a :class:`ScriptedRewardEnv` produces, computed independently of SB3.

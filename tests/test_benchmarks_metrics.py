@@ -175,3 +175,39 @@ def test_a_run_is_locked_against_a_second_grid_process_but_stale_locks_are_taken
     assert run_grid._acquire_lock(directory) is None  # held by a live process (this one)
     lock.write_text("999999999")  # no such process: a stopped grid's lock
     assert run_grid._acquire_lock(directory) == lock
+
+
+def _guard_route_returns(n_episodes: int, **env_kwargs: float) -> np.ndarray:
+    """Returns of a closed-loop policy that walks the short route through the guard: down column 1, then right."""
+    import gymnasium as gym
+
+    import sb3_cvar  # noqa: F401  (registers the envs)
+
+    env = gym.make("CappedGuardedMaze-v0", **env_kwargs).unwrapped
+    returns = []
+    for episode in range(n_episodes):
+        env.reset(seed=episode)
+        total, done = 0.0, False
+        while not done:
+            i, j = np.rint(env.position)
+            if i < 6:  # down column 1 (re-centring when noise pushed the agent off it), then right
+                action = 1 if j == 1 else 2 if j > 1 else 3
+            else:
+                action = 3 if j < 2 else 2
+            _, reward, terminated, truncated, _ = env.step(action)
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    return np.array(returns)
+
+
+@pytest.mark.parametrize("env_kwargs", [{}, {"guard_prob": 0.05, "fixed_guard_cost": 64.0}])
+def test_guard_route_bound_holds_for_a_simulated_guard_route_policy(env_kwargs: dict) -> None:
+    from benchmarks.metrics import guard_route_cvar_bound, route_threshold
+    from sb3_cvar import cvar
+
+    bound = guard_route_cvar_bound(0.05, env_kwargs)
+    simulated = cvar(_guard_route_returns(3000, **env_kwargs), 0.05)
+    assert simulated <= bound + 4  # a bound, up to sampling noise in the tail ...
+    assert simulated >= bound - 12  # ... and a tight one (noise costs a few extra steps)
+    assert route_threshold("CappedGuardedMaze-v0", 0.05, env_kwargs) == pytest.approx(bound / 2)
+    assert np.isnan(route_threshold("CappedBetting-v0", 0.2))

@@ -17,10 +17,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from zoo_cli import run, train_args
 
 import sb3_cvar  # noqa: F401  (registers CappedBetting-v0)
-from sb3_cvar import CVaRPG, cvar
+from sb3_cvar import CVaRPG, MaskableCVaRPG, cvar
 from sb3_cvar.callbacks import evaluate_returns
 from sb3_cvar.common.episodes import EpisodeReturns
-from sb3_cvar.cvar_pg import cvar_pg_episode_weights, equation_6_loss
+from sb3_cvar.cvar_pg import CVaRPGRolloutBuffer, cvar_pg_episode_weights, equation_6_loss
 from sb3_cvar.zoo import HYPERPARAMS_DIR
 
 
@@ -55,19 +55,27 @@ class VaryingReturnEnv(gym.Env):
         return self._obs(), reward, self.t >= self.lengths[self.episode % len(self.lengths)], False, {}
 
 
+class MaskedVaryingReturnEnv(VaryingReturnEnv):
+    """:class:`VaryingReturnEnv` with sb3-contrib's ``action_masks()``: action 2 (the best-paid) only at even steps."""
+
+    def action_masks(self) -> np.ndarray:
+        return np.array([True, True, self.t % 2 == 0])
+
+
 class NaNRewardEnv(VaryingReturnEnv):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, _, terminated, truncated, info = super().step(action)
         return obs, float("nan"), terminated, truncated, info
 
 
-def make_env(n_envs: int = 2) -> DummyVecEnv:
-    return DummyVecEnv([lambda i=i: VaryingReturnEnv(offset=i) for i in range(n_envs)])
+def make_env(n_envs: int = 2, masked: bool = False) -> DummyVecEnv:
+    env_class = MaskedVaryingReturnEnv if masked else VaryingReturnEnv
+    return DummyVecEnv([lambda i=i: env_class(offset=i) for i in range(n_envs)])
 
 
-def _tiny_sgd_model(env: DummyVecEnv, alpha: float = 0.3, n_steps: int = 16) -> CVaRPG:
+def _tiny_sgd_model(env: DummyVecEnv, alpha: float = 0.3, n_steps: int = 16, algo: type[CVaRPG] = CVaRPG) -> CVaRPG:
     # Plain SGD, one full-batch step, no clipping: the parameter change is exactly -lr * (loss gradient).
-    return CVaRPG(
+    return algo(
         "MlpPolicy",
         env,
         n_steps=n_steps,
@@ -81,12 +89,16 @@ def _tiny_sgd_model(env: DummyVecEnv, alpha: float = 0.3, n_steps: int = 16) -> 
     )
 
 
-def _equation_6_gradient(model: CVaRPG, buffer: RolloutBuffer, final_dones: np.ndarray, alpha: float) -> list[th.Tensor]:
+def _equation_6_gradient(
+    model: CVaRPG, buffer: RolloutBuffer, final_dones: np.ndarray, alpha: float, use_masks: bool = True
+) -> list[th.Tensor]:
     """
     Equation 6 from the raw buffer contents, independently of the algorithm's bookkeeping:
     episodes are segmented with SB3's ``episode_starts`` and the final ``dones``; returns are summed from the stored
-    rewards; VaR is ``numpy.quantile(..., method="inverted_cdf")``.
+    rewards; VaR is ``numpy.quantile(..., method="inverted_cdf")``. With ``use_masks`` and a buffer that stored
+    action masks, ``log π`` is that of the masked distribution (the one that acted).
     """
+    masks = getattr(buffer, "action_masks", None) if use_masks else None
     n_steps, n_envs = buffer.rewards.shape
     episodes = []  # (env, first step, last step, return)
     for env in range(n_envs):
@@ -106,18 +118,24 @@ def _equation_6_gradient(model: CVaRPG, buffer: RolloutBuffer, final_dones: np.n
         if episode_return <= value_at_risk:
             obs = th.as_tensor(buffer.observations[first : last + 1, env])
             actions = th.as_tensor(buffer.actions[first : last + 1, env]).long().flatten()
-            log_probs = policy.get_distribution(obs).log_prob(actions)
+            if masks is None:
+                log_probs = policy.get_distribution(obs).log_prob(actions)
+            else:
+                log_probs = policy.get_distribution(obs, action_masks=masks[first : last + 1, env]).log_prob(actions)
             objective = objective + (episode_return - value_at_risk) * log_probs.sum()
     objective = objective / (alpha * len(episodes))
     parameters = [parameter for parameter in policy.parameters() if parameter.requires_grad]
     return list(th.autograd.grad(objective, parameters, allow_unused=True))
 
 
+@pytest.mark.parametrize("algo", [CVaRPG, MaskableCVaRPG])
 @pytest.mark.parametrize("rollouts", [1, 2])
-def test_full_batch_gradient_equals_equation_6(rollouts: int) -> None:
+def test_full_batch_gradient_equals_equation_6(rollouts: int, algo: type[CVaRPG]) -> None:
     # Rollout 2 starts mid-episode in both env copies: those episodes must be left out of N, VaR and the sum.
+    # MaskableCVaRPG: the gradient is that of the masked log-probabilities, which differ from the unmasked ones.
     alpha = 0.4
-    model = _tiny_sgd_model(make_env(), alpha)
+    masked = algo is MaskableCVaRPG
+    model = _tiny_sgd_model(make_env(masked=masked), alpha, algo=algo)
     _, callback = model._setup_learn(10_000, None)
     for _ in range(rollouts):
         before = [parameter.detach().clone() for parameter in model.policy.parameters()]
@@ -125,6 +143,13 @@ def test_full_batch_gradient_equals_equation_6(rollouts: int) -> None:
         buffer = model.rollout_buffer
         raw = (buffer.observations.copy(), buffer.actions.copy(), buffer.rewards.copy(), buffer.episode_starts.copy())
         expected = _equation_6_gradient(model, buffer, np.asarray(model._last_episode_starts), alpha)
+        if masked:
+            unmasked = _equation_6_gradient(model, buffer, np.asarray(model._last_episode_starts), alpha, use_masks=False)
+            assert any(
+                a is not None and not th.allclose(a, b, rtol=1e-3, atol=1e-5) for a, b in zip(expected, unmasked, strict=True)
+            )
+            odd_steps = buffer.action_masks[..., 2] == 0
+            assert odd_steps.any() and not np.any(buffer.actions[..., 0][odd_steps] == 2)
         model.train()
     if rollouts == 2:
         assert not raw[3][0].any(), "test setup: rollout 2 should begin mid-episode in every env copy"
@@ -243,13 +268,16 @@ def test_non_finite_reward_names_env_and_step() -> None:
         model.learn(16)
 
 
-def test_save_load_round_trip(tmp_path: Path) -> None:
-    model = CVaRPG("MlpPolicy", make_env(), n_steps=16, batch_size=8, n_epochs=2, cvar_alpha=0.35, seed=1,
-                   policy_kwargs=dict(net_arch=[8]))
+@pytest.mark.parametrize("algo", [CVaRPG, MaskableCVaRPG])
+def test_save_load_round_trip(tmp_path: Path, algo: type[CVaRPG]) -> None:
+    masked = algo is MaskableCVaRPG
+    model = algo("MlpPolicy", make_env(masked=masked), n_steps=16, batch_size=8, n_epochs=2, cvar_alpha=0.35, seed=1,
+                 policy_kwargs=dict(net_arch=[8]))
     model.learn(64)
     model.save(tmp_path / "cvar_pg.zip")
-    loaded = CVaRPG.load(tmp_path / "cvar_pg.zip", env=make_env())
+    loaded = algo.load(tmp_path / "cvar_pg.zip", env=make_env(masked=masked))
     assert (loaded.cvar_alpha, loaded.batch_size, loaded.n_epochs, loaded.n_steps) == (0.35, 8, 2, 16)
+    assert type(loaded.policy) is type(model.policy) and loaded.rollout_buffer_class is algo.weight_buffer_classes[0]
     obs = np.random.default_rng(0).normal(size=(20, 2)).astype(np.float32)
     obs_tensor = th.as_tensor(obs)
     np.testing.assert_allclose(
@@ -257,8 +285,20 @@ def test_save_load_round_trip(tmp_path: Path) -> None:
         model.policy.get_distribution(obs_tensor).distribution.probs.detach().numpy(),
     )
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    if masked:  # predict() honours action masks: with only action 1 allowed, action 1 it is
+        only_one = np.tile([False, True, False], (len(obs), 1))
+        assert np.all(loaded.predict(obs, action_masks=only_one)[0] == 1)
     loaded.learn(32, reset_num_timesteps=False)  # training resumes
     assert loaded.num_timesteps == 96
+
+
+def test_maskable_cvar_pg_refuses_unmasked_buffers_and_policies() -> None:
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    with pytest.raises(ValueError, match=r"policy must be a MaskableActorCriticPolicy"):
+        MaskableCVaRPG(ActorCriticPolicy, make_env(masked=True))
+    with pytest.raises(ValueError, match=r"rollout_buffer_class must be MaskableCVaRPGRolloutBuffer"):
+        MaskableCVaRPG("MlpPolicy", make_env(masked=True), rollout_buffer_class=CVaRPGRolloutBuffer)
 
 
 def _betting_cvar(model: CVaRPG, n_episodes: int = 1000, seed: int = 123) -> float:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
-from scripted_envs import ScriptedRewardEnv, reward_stream
+from scripted_envs import MaskedScriptedEnv, ScriptedRewardEnv, expected_masks, reward_stream
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_cvar import CVaRPPO
-from sb3_cvar.common.buffers import MaskedRolloutBuffer
+from sb3_cvar import CVaRPPO, MaskableCVaRPPO
+from sb3_cvar.common.buffers import MaskableMaskedRolloutBuffer, MaskedRolloutBuffer
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
@@ -21,8 +21,17 @@ SCRIPTS = [
 ]
 
 
-def vec_env() -> DummyVecEnv:
-    return DummyVecEnv([lambda script=script: ScriptedRewardEnv(script) for script in SCRIPTS])
+def vec_env(masked: bool = False) -> DummyVecEnv:
+    env_class = MaskedScriptedEnv if masked else ScriptedRewardEnv
+    return DummyVecEnv([lambda script=script: env_class(script) for script in SCRIPTS])
+
+
+ALGOS = [pytest.param(CVaRPPO, id="CVaRPPO"), pytest.param(MaskableCVaRPPO, id="MaskableCVaRPPO")]
+
+
+def make_model(algo: type[CVaRPPO], **kwargs) -> CVaRPPO:
+    """The algorithm on the scripted envs (with action masks for MaskableCVaRPPO)."""
+    return algo("MlpPolicy", vec_env(masked=algo is MaskableCVaRPPO), **kwargs, **TINY)
 
 
 def brute_force_mask(n_steps: int, rollout: int, alpha: float) -> np.ndarray:
@@ -49,10 +58,11 @@ def brute_force_mask(n_steps: int, rollout: int, alpha: float) -> np.ndarray:
     return mask
 
 
+@pytest.mark.parametrize("algo", ALGOS)
 @pytest.mark.parametrize("alpha", [0.2, 0.5, 1.0])
-def test_mask_selects_exactly_the_worst_alpha_episodes(alpha: float) -> None:
+def test_mask_selects_exactly_the_worst_alpha_episodes(algo: type[CVaRPPO], alpha: float) -> None:
     n_steps = 6
-    model = CVaRPPO("MlpPolicy", vec_env(), cvar_alpha=alpha, n_steps=n_steps, batch_size=4, **TINY)
+    model = make_model(algo, cvar_alpha=alpha, n_steps=n_steps, batch_size=4)
     masks = []
     original_train = model.train
 
@@ -68,17 +78,54 @@ def test_mask_selects_exactly_the_worst_alpha_episodes(alpha: float) -> None:
     assert any(0 < mask.sum() < mask.size for mask in masks)
 
 
-def test_minibatches_contain_only_selected_transitions() -> None:
-    model = CVaRPPO("MlpPolicy", vec_env(), cvar_alpha=0.3, n_steps=6, batch_size=3, **TINY)
+@pytest.mark.parametrize("algo", ALGOS)
+def test_minibatches_contain_only_selected_transitions(algo: type[CVaRPPO]) -> None:
+    model = make_model(algo, cvar_alpha=0.3, n_steps=6, batch_size=3)
     model.learn(6 * len(SCRIPTS))  # one rollout; the buffer keeps its contents and mask after train()
     buffer = model.rollout_buffer
-    assert isinstance(buffer, MaskedRolloutBuffer)
+    assert isinstance(buffer, MaskableMaskedRolloutBuffer if algo is MaskableCVaRPPO else MaskedRolloutBuffer)
     selected = buffer.observations.reshape(-1, 2)[buffer.selected_indices()]  # buffer is flattened by now
     batches = list(buffer.get(batch_size=3))
     seen = th.cat([batch.observations for batch in batches]).numpy()
     assert len(seen) == buffer.n_selected == int(brute_force_mask(6, 0, 0.3).sum()) > 0
     assert all(len(batch.observations) <= 3 for batch in batches)
     assert sorted(map(tuple, seen)) == sorted(map(tuple, selected))
+    if algo is MaskableCVaRPPO:
+        # Each minibatch row carries the action mask of its own transition (the env's mask depends on the step).
+        masks = th.cat([batch.action_masks for batch in batches]).numpy()
+        np.testing.assert_array_equal(masks, expected_masks(seen))
+        assert 0 < masks[:, 1].sum() < len(masks)
+
+
+@pytest.mark.parametrize(("n_selected", "sizes"), [(7, [3, 4]), (6, [3, 3]), (1, [1]), (8, [3, 3, 2])])
+def test_a_trailing_one_transition_minibatch_joins_the_previous_one(n_selected: int, sizes: list[int]) -> None:
+    from gymnasium import spaces
+
+    buffer = MaskedRolloutBuffer(5, spaces.Box(-1, 1, (2,)), spaces.Discrete(2), device="cpu", n_envs=2)
+    for _ in range(5):
+        buffer.add(np.zeros((2, 2)), np.zeros((2, 1)), np.zeros(2), np.zeros(2), th.zeros(2), th.zeros(2))
+    mask = np.zeros((5, 2), dtype=bool)
+    mask.flat[:n_selected] = True
+    buffer.set_mask(mask)
+    assert [len(batch.actions) for batch in buffer.get(batch_size=3)] == sizes
+
+
+def test_maskable_cvar_ppo_never_takes_a_masked_action() -> None:
+    model = make_model(MaskableCVaRPPO, cvar_alpha=0.3, n_steps=6, batch_size=4)
+    actions, observations = [], []
+    original_train = model.train
+
+    def train_and_record() -> None:
+        actions.append(model.rollout_buffer.actions.copy())
+        observations.append(model.rollout_buffer.observations.copy())
+        original_train()
+
+    model.train = train_and_record  # type: ignore[method-assign]
+    model.learn(8 * 6 * len(SCRIPTS))
+    taken = np.concatenate(actions).ravel()
+    allowed = expected_masks(np.concatenate(observations))[..., 1].ravel()
+    assert not np.any((taken == 1) & (allowed == 0))
+    assert np.any(taken == 1) and set(np.unique(taken)) == {0.0, 1.0, 2.0}
 
 
 def test_rollout_without_finished_episode_skips_update() -> None:
@@ -102,15 +149,19 @@ def test_plain_rollout_buffer_class_is_refused() -> None:
 
     with pytest.raises(ValueError, match=r"rollout_buffer_class must be MaskedRolloutBuffer"):
         CVaRPPO("MlpPolicy", "CappedBetting-v0", rollout_buffer_class=RolloutBuffer)
+    # A selection buffer without action masks cannot serve MaskablePPO's rollouts.
+    with pytest.raises(ValueError, match=r"rollout_buffer_class must be MaskableMaskedRolloutBuffer"):
+        MaskableCVaRPPO("MlpPolicy", "CappedAutonomousVehicle-v0", rollout_buffer_class=MaskedRolloutBuffer)
 
 
-def test_save_load_round_trip(tmp_path) -> None:
-    model = CVaRPPO("MlpPolicy", vec_env(), cvar_alpha=0.4, n_steps=6, batch_size=6, **TINY)
+@pytest.mark.parametrize("algo", ALGOS)
+def test_save_load_round_trip(tmp_path, algo: type[CVaRPPO]) -> None:
+    model = make_model(algo, cvar_alpha=0.4, n_steps=6, batch_size=6)
     model.learn(2 * 6 * len(SCRIPTS))
     model.save(tmp_path / "cvar_ppo")
-    loaded = CVaRPPO.load(tmp_path / "cvar_ppo", env=vec_env(), device="cpu")
+    loaded = algo.load(tmp_path / "cvar_ppo", env=vec_env(masked=algo is MaskableCVaRPPO), device="cpu")
     assert loaded.cvar_alpha == 0.4
-    assert loaded.rollout_buffer_class is MaskedRolloutBuffer
+    assert loaded.rollout_buffer_class is algo.selection_buffer_classes[0]
     obs = np.array([[0.1, 0.2]], dtype=np.float32)
     assert np.array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     loaded.learn(6 * len(SCRIPTS), reset_num_timesteps=False)

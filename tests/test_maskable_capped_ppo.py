@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scripted_envs import ScriptedRewardEnv, reward_stream
+from scripted_envs import MaskedScriptedEnv, reward_stream
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -15,11 +15,8 @@ from sb3_cvar import CappedPPO, MaskableCappedPPO
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
 
-class MaskedScriptedEnv(ScriptedRewardEnv):
+class NeverOneEnv(MaskedScriptedEnv):
     """A scripted env with three actions of which only action 0 and 2 are ever allowed."""
-
-    def __init__(self, episodes: list[list[float]]) -> None:
-        super().__init__(episodes, n_actions=3)
 
     def action_masks(self) -> np.ndarray:
         return np.array([True, False, True])
@@ -44,7 +41,7 @@ SCRIPTS = [[[-5.0, 1.0, 9.0], [-8.0], [6.0, -1.0]], [[1.0, 1.0], [-6.0, 2.0, 2.0
 
 def test_masked_actions_are_never_taken_and_rewards_are_capped() -> None:
     cap = 2.0
-    env = DummyVecEnv([lambda script=script: MaskedScriptedEnv(script) for script in SCRIPTS])
+    env = DummyVecEnv([lambda script=script: NeverOneEnv(script) for script in SCRIPTS])
     recorder = RecordActionsAndRewards()
     model = MaskableCappedPPO("MlpPolicy", env, cvar_alpha=0.2, min_cap=cap, n_steps=8, batch_size=16, **TINY)
     model.learn(6 * 8 * len(SCRIPTS), callback=recorder)

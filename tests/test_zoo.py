@@ -135,3 +135,23 @@ def test_capped_ppo_trains_on_every_env_with_its_shipped_row(env_id: str, tmp_pa
     expected = yaml.safe_load((Path(__file__).resolve().parents[1] / "hyperparams" / "capped_ppo.yml").read_text())[env_id]
     for key in ("cvar_alpha", "cap_eta", "min_cap", "gamma", "learning_rate"):
         assert config[key] == expected[key], key
+
+
+@pytest.mark.parametrize(("algo", "class_name"), [
+    ("maskable_cvar_ppo", "MaskableCVaRPPO"), ("maskable_cvar_pg", "MaskableCVaRPG"), ("ppo_mask", "MaskablePPO"),
+])
+def test_masked_baselines_train_with_their_shipped_rows(algo: str, class_name: str, tmp_path: Path) -> None:
+    env_id = "CappedGuardedMazeDiscrete-v0"
+    run(train_args(algo, env_id, 256, ["n_envs:2", "n_steps:64", "batch_size:64"]), tmp_path)
+    (run_dir,) = (tmp_path / "logs" / algo).iterdir()
+    with open(run_dir / env_id / "config.yml") as file:
+        config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
+    expected = yaml.safe_load((Path(__file__).resolve().parents[1] / "hyperparams" / f"{algo}.yml").read_text())[env_id]
+    for key in ("n_epochs", "learning_rate", "max_grad_norm"):
+        assert config[key] == expected[key], key
+    assert ("cvar_alpha" in config) == (algo != "ppo_mask")
+    code = (
+        "import rl_zoo3, sys; from rl_zoo3.utils import ALGOS; "
+        f"model = ALGOS[{algo!r}].load(sys.argv[1], device='cpu'); print(type(model).__name__)"
+    )
+    assert run(["-c", code, str(run_dir / f"{env_id}.zip")], tmp_path).stdout.split()[-1] == class_name

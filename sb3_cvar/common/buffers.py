@@ -1,7 +1,8 @@
-"""Rollout buffers whose minibatches are drawn from a selected subset of transitions (CVaR-PPO).
+"""Rollout buffers whose minibatches are drawn from a selected subset of transitions (CVaR-PPO, CVaR-PG).
 
 In the style of sb3-contrib's ``MaskableRolloutBuffer``: a subclass that adds one array and changes ``get()``,
-so that SB3's ``PPO.train()`` runs unchanged on the selected transitions only.
+so that SB3's ``PPO.train()`` runs unchanged on the selected transitions only. "Masked" here means the *transition
+selection* mask; the ``Maskable...`` versions also store sb3-contrib's *invalid-action* masks, for ``MaskablePPO``.
 """
 
 from __future__ import annotations
@@ -10,11 +11,18 @@ from collections.abc import Generator
 from typing import Any
 
 import numpy as np
+from sb3_contrib.common.maskable.buffers import MaskableDictRolloutBuffer, MaskableRolloutBuffer
 from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 
-__all__ = ["MaskedDictRolloutBuffer", "MaskedRolloutBuffer"]
+__all__ = [
+    "MaskableMaskedDictRolloutBuffer",
+    "MaskableMaskedRolloutBuffer",
+    "MaskedDictRolloutBuffer",
+    "MaskedRolloutBuffer",
+]
 
-_FLAT_FIELDS = ("actions", "values", "log_probs", "advantages", "returns")
+# Per-transition arrays flattened before sampling; "action_masks" exists in the Maskable... buffers only.
+_FLAT_FIELDS = ("actions", "values", "log_probs", "advantages", "returns", "action_masks")
 
 
 class _MaskedGetMixin:
@@ -62,7 +70,8 @@ class _MaskedGetMixin:
         else:
             self.observations = flatten(self.observations)
         for name in _FLAT_FIELDS:
-            setattr(self, name, flatten(getattr(self, name)))
+            if hasattr(self, name):
+                setattr(self, name, flatten(getattr(self, name)))
         self.generator_ready = True
 
     def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:
@@ -71,8 +80,13 @@ class _MaskedGetMixin:
         indices = np.random.permutation(self.selected_indices())
         if batch_size is None:
             batch_size = max(len(indices), 1)
-        for start in range(0, len(indices), batch_size):
-            yield self._get_samples(indices[start : start + batch_size])  # type: ignore[attr-defined]
+        starts = list(range(0, len(indices), batch_size))
+        if len(starts) > 1 and len(indices) - starts[-1] == 1:
+            # A trailing one-transition minibatch joins the one before: the number of selected transitions is
+            # arbitrary, and one advantage has no standard deviation (MaskablePPO would divide by NaN).
+            starts.pop()
+        for start, stop in zip(starts, [*starts[1:], len(indices)], strict=True):
+            yield self._get_samples(indices[start:stop])  # type: ignore[attr-defined]
 
 
 class MaskedRolloutBuffer(_MaskedGetMixin, RolloutBuffer):
@@ -89,3 +103,16 @@ class MaskedDictRolloutBuffer(_MaskedGetMixin, DictRolloutBuffer):
 
     Takes ``DictRolloutBuffer``'s arguments; call :meth:`set_mask` after the rollout.
     """
+
+
+class MaskableMaskedRolloutBuffer(_MaskedGetMixin, MaskableRolloutBuffer):
+    """
+    sb3-contrib's ``MaskableRolloutBuffer`` (it stores invalid-action masks) whose ``get()`` yields minibatches of
+    the selected transitions only, for :class:`~sb3_cvar.MaskableCVaRPPO`.
+
+    Takes ``MaskableRolloutBuffer``'s arguments; call :meth:`set_mask` after the rollout.
+    """
+
+
+class MaskableMaskedDictRolloutBuffer(_MaskedGetMixin, MaskableDictRolloutBuffer):
+    """The ``Dict``-observation version of :class:`MaskableMaskedRolloutBuffer`."""

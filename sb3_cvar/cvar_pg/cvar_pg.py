@@ -13,7 +13,12 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, BasePolicy, MultiInputActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, PyTorchObs, Schedule
 
-from sb3_cvar.common.buffers import MaskedDictRolloutBuffer, MaskedRolloutBuffer
+from sb3_cvar.common.buffers import (
+    MaskableMaskedDictRolloutBuffer,
+    MaskableMaskedRolloutBuffer,
+    MaskedDictRolloutBuffer,
+    MaskedRolloutBuffer,
+)
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.common.validation import check_no_reward_normalization
@@ -24,6 +29,8 @@ __all__ = [
     "CVaRPGRolloutBuffer",
     "CVaRPGSamples",
     "EpisodeWeights",
+    "MaskableCVaRPGDictRolloutBuffer",
+    "MaskableCVaRPGRolloutBuffer",
     "cvar_pg_episode_weights",
     "equation_6_loss",
 ]
@@ -91,11 +98,15 @@ def equation_6_loss(log_prob: th.Tensor, weights: th.Tensor, n_selected: int, n_
 
 
 class CVaRPGSamples(NamedTuple):
-    """A minibatch of CVaR-PG: observations, actions and the Equation 6 factor ``R_i - VaR̂`` of each transition."""
+    """
+    A minibatch of CVaR-PG: observations, actions, the Equation 6 factor ``R_i - VaR̂`` of each transition and,
+    from the ``Maskable...`` buffers, the invalid-action masks (``None`` otherwise).
+    """
 
     observations: PyTorchObs
     actions: th.Tensor
     weights: th.Tensor
+    action_masks: th.Tensor | None = None
 
 
 class _EpisodeWeightsMixin:
@@ -129,7 +140,7 @@ class _EpisodeWeightsMixin:
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> CVaRPGSamples:  # type: ignore[override]
         samples = super()._get_samples(batch_inds, env)  # type: ignore[misc]
         weights = self.to_torch(self.episode_weights[batch_inds].flatten())  # type: ignore[attr-defined]
-        return CVaRPGSamples(samples.observations, samples.actions, weights)
+        return CVaRPGSamples(samples.observations, samples.actions, weights, getattr(samples, "action_masks", None))
 
 
 class CVaRPGRolloutBuffer(_EpisodeWeightsMixin, MaskedRolloutBuffer):  # type: ignore[misc]
@@ -141,6 +152,17 @@ class CVaRPGRolloutBuffer(_EpisodeWeightsMixin, MaskedRolloutBuffer):  # type: i
 
 class CVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, MaskedDictRolloutBuffer):  # type: ignore[misc]
     """The ``Dict``-observation version of :class:`CVaRPGRolloutBuffer`."""
+
+
+class MaskableCVaRPGRolloutBuffer(_EpisodeWeightsMixin, MaskableMaskedRolloutBuffer):  # type: ignore[misc]
+    """
+    :class:`CVaRPGRolloutBuffer` that also stores sb3-contrib's invalid-action masks (minibatches carry them as
+    ``action_masks``), for :class:`~sb3_cvar.MaskableCVaRPG`. Takes ``MaskableRolloutBuffer``'s arguments.
+    """
+
+
+class MaskableCVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, MaskableMaskedDictRolloutBuffer):  # type: ignore[misc]
+    """The ``Dict``-observation version of :class:`MaskableCVaRPGRolloutBuffer`."""
 
 
 def _check_positive_int(value: Any, name: str) -> int:
@@ -216,6 +238,8 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
         "CnnPolicy": ActorCriticCnnPolicy,
         "MultiInputPolicy": MultiInputActorCriticPolicy,
     }
+    #: The rollout buffers this algorithm accepts: (flat observations, ``Dict`` observations).
+    weight_buffer_classes: tuple[type, type] = (CVaRPGRolloutBuffer, CVaRPGDictRolloutBuffer)
     rollout_buffer: CVaRPGRolloutBuffer | CVaRPGDictRolloutBuffer  # type: ignore[assignment]
     policy: ActorCriticPolicy
 
@@ -249,13 +273,10 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
         ent_coef = _check_non_negative(ent_coef, "ent_coef")
         max_grad_norm = _check_non_negative(max_grad_norm, "max_grad_norm", strict=True)
         if rollout_buffer_class is not None and not (
-            isinstance(rollout_buffer_class, type)
-            and issubclass(rollout_buffer_class, (CVaRPGRolloutBuffer, CVaRPGDictRolloutBuffer))
+            isinstance(rollout_buffer_class, type) and issubclass(rollout_buffer_class, self.weight_buffer_classes)
         ):
-            raise ValueError(
-                "rollout_buffer_class must be CVaRPGRolloutBuffer, CVaRPGDictRolloutBuffer or a subclass (or None), "
-                f"got {rollout_buffer_class!r}"
-            )
+            names = ", ".join(cls.__name__ for cls in self.weight_buffer_classes)
+            raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None), got {rollout_buffer_class!r}")
         super().__init__(
             policy,
             env,
@@ -291,8 +312,8 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         if self.rollout_buffer_class is None:
-            dict_obs = isinstance(self.observation_space, spaces.Dict)
-            self.rollout_buffer_class = CVaRPGDictRolloutBuffer if dict_obs else CVaRPGRolloutBuffer
+            flat_buffer, dict_buffer = self.weight_buffer_classes
+            self.rollout_buffer_class = dict_buffer if isinstance(self.observation_space, spaces.Dict) else flat_buffer
         super()._setup_model()
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
@@ -302,6 +323,13 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
         self.logger.record("train/n_complete_episodes", selection.n_episodes)
         if selection.n_episodes > 0:
             self.logger.record("train/var", selection.value_at_risk)
+
+    def _policy_distribution(self, batch: CVaRPGSamples) -> Any:
+        """
+        :param batch: A minibatch.
+        :return: The current policy's action distribution at the minibatch's observations.
+        """
+        return self.policy.get_distribution(batch.observations)
 
     def train(self) -> None:
         self.policy.set_training_mode(True)
@@ -326,7 +354,7 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
                 actions = batch.actions
                 if isinstance(self.action_space, spaces.Discrete):
                     actions = actions.long().flatten()
-                distribution = self.policy.get_distribution(batch.observations)
+                distribution = self._policy_distribution(batch)
                 log_prob = distribution.log_prob(actions)
                 # Gradient ascent on J of Equation 6, scaled for minibatch means (see equation_6_loss).
                 policy_loss = equation_6_loss(log_prob, batch.weights, n_selected, self._n_complete_episodes, self.cvar_alpha)

@@ -1,3 +1,4 @@
 from sb3_cvar.cvar_ppo.cvar_ppo import CVaRPPO
+from sb3_cvar.cvar_ppo.maskable import MaskableCVaRPPO
 
-__all__ = ["CVaRPPO"]
+__all__ = ["CVaRPPO", "MaskableCVaRPPO"]

@@ -16,7 +16,7 @@ from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_a
 from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.common.validation import check_no_reward_normalization
 
-__all__ = ["CVaRPPO", "worst_episode_mask"]
+__all__ = ["CVaRPPO", "CVaRPPOMixin", "worst_episode_mask"]
 
 
 
@@ -39,26 +39,22 @@ def worst_episode_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> 
     return mask
 
 
-class CVaRPPO(EpisodeReturnMixin, PPO):
+class CVaRPPOMixin(EpisodeReturnMixin):
     """
-    CVaR-PPO: the PPO clipped objective (policy and value loss) over the transitions of the worst-α episodes only.
-
-    After each rollout, the episodes that finished in it are ranked by uncapped return; minibatches are drawn only
-    from the transitions of those with return ``<= VaR̂_α`` (a :class:`~sb3_cvar.common.buffers.MaskedRolloutBuffer`),
-    so ``PPO.train()`` runs unchanged. A rollout in which no episode finished skips the update with a warning.
-    Rewards are raw. Logged: ``rollout/var``, ``rollout/cvar``, ``rollout/n_episodes``,
-    ``train/n_selected_transitions``.
-
-    Paper: Mead et al. (ICML 2025), Appendix A, after Tamar et al. (2015), "Optimizing the CVaR via Sampling".
-
-    :param policy: The policy model to use (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``, ...).
-    :param env: The environment to learn from (if registered in Gym, can be str). Rewards must be raw.
-    :param cvar_alpha: CVaR level ``α``, ``0 < α <= 1``.
-    :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO`, with PPO's defaults.
-        ``rollout_buffer_class`` must be a masked buffer if given (defaults to the right one).
+    CVaR-PPO on top of any SB3 PPO-style on-policy algorithm (put it first in the bases): the ``cvar_alpha``
+    argument, the worst-α transition selection and the skipped update when no episode finished. See
+    :class:`CVaRPPO` for the method and the arguments.
     """
 
-    rollout_buffer: MaskedRolloutBuffer | MaskedDictRolloutBuffer  # type: ignore[assignment]
+    #: The selection buffers this algorithm accepts: (flat observations, ``Dict`` observations).
+    selection_buffer_classes: tuple[type, type] = (MaskedRolloutBuffer, MaskedDictRolloutBuffer)
+    rollout_buffer: MaskedRolloutBuffer | MaskedDictRolloutBuffer
+    # Provided by the SB3 algorithm this is mixed into.
+    _vec_normalize_env: Any
+    rollout_buffer_class: type | None
+    observation_space: spaces.Space
+    n_steps: int
+    normalize_advantage: bool
 
     def __init__(
         self,
@@ -70,15 +66,12 @@ class CVaRPPO(EpisodeReturnMixin, PPO):
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         buffer_class = ppo_kwargs.get("rollout_buffer_class")
-        if buffer_class is not None and not (
-            isinstance(buffer_class, type) and issubclass(buffer_class, (MaskedRolloutBuffer, MaskedDictRolloutBuffer))
-        ):
-            raise ValueError(
-                "rollout_buffer_class must be MaskedRolloutBuffer, MaskedDictRolloutBuffer or a subclass (or None), "
-                f"got {buffer_class!r}"
-            )
-        super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
-        check_no_reward_normalization(self._vec_normalize_env, "CVaRPPO")
+        accepted = self.selection_buffer_classes
+        if buffer_class is not None and not (isinstance(buffer_class, type) and issubclass(buffer_class, accepted)):
+            names = ", ".join(cls.__name__ for cls in self.selection_buffer_classes)
+            raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None), got {buffer_class!r}")
+        super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
+        check_no_reward_normalization(self._vec_normalize_env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
         self._init_episode_returns()
         if _init_setup_model:
@@ -86,9 +79,9 @@ class CVaRPPO(EpisodeReturnMixin, PPO):
 
     def _setup_model(self) -> None:
         if self.rollout_buffer_class is None:
-            dict_obs = isinstance(self.observation_space, spaces.Dict)
-            self.rollout_buffer_class = MaskedDictRolloutBuffer if dict_obs else MaskedRolloutBuffer
-        super()._setup_model()
+            flat_buffer, dict_buffer = self.selection_buffer_classes
+            self.rollout_buffer_class = dict_buffer if isinstance(self.observation_space, spaces.Dict) else flat_buffer
+        super()._setup_model()  # type: ignore[misc]
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
         self.rollout_buffer.set_mask(worst_episode_mask(episodes, self.n_steps, self.cvar_alpha))
@@ -98,10 +91,40 @@ class CVaRPPO(EpisodeReturnMixin, PPO):
         self.logger.record("train/n_selected_transitions", n_selected)
         if n_selected == 0:
             warnings.warn(
-                "CVaRPPO: no episode finished in this rollout, so no transition was selected; skipping the update "
-                "(increase n_steps so that rollouts contain complete episodes)",
+                f"{type(self).__name__}: no episode finished in this rollout, so no transition was selected; skipping "
+                "the update (increase n_steps so that rollouts contain complete episodes)",
                 RuntimeWarning,
                 stacklevel=2,
             )
             return
-        super().train()
+        if n_selected == 1 and self.normalize_advantage:
+            warnings.warn(
+                f"{type(self).__name__}: only one transition was selected in this rollout and one advantage cannot be "
+                "standardised; skipping the update (increase n_steps, or set normalize_advantage=False)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return
+        super().train()  # type: ignore[misc]
+
+
+class CVaRPPO(CVaRPPOMixin, PPO):  # type: ignore[misc]
+    """
+    CVaR-PPO: the PPO clipped objective (policy and value loss) over the transitions of the worst-α episodes only.
+
+    After each rollout, the episodes that finished in it are ranked by uncapped return; minibatches are drawn only
+    from the transitions of those with return ``<= VaR̂_α`` (a :class:`~sb3_cvar.common.buffers.MaskedRolloutBuffer`),
+    so ``PPO.train()`` runs unchanged. A rollout in which no episode finished (or, with ``normalize_advantage``, only
+    one transition was selected) skips the update with a warning. A trailing one-transition minibatch joins the
+    one before it.
+    Rewards are raw. Logged: ``rollout/var``, ``rollout/cvar``, ``rollout/n_episodes``,
+    ``train/n_selected_transitions``.
+
+    Paper: Mead et al. (ICML 2025), Appendix A, after Tamar et al. (2015), "Optimizing the CVaR via Sampling".
+
+    :param policy: The policy model to use (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``, ...).
+    :param env: The environment to learn from (if registered in Gym, can be str). Rewards must be raw.
+    :param cvar_alpha: CVaR level ``α``, ``0 < α <= 1``.
+    :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO`, with PPO's defaults.
+        ``rollout_buffer_class`` must be a masked buffer if given (defaults to the right one).
+    """

@@ -1,0 +1,56 @@
+# CVaR-PPO with invalid-action masking (MaskableCVaRPPO, on sb3-contrib's MaskablePPO), for the envs that expose
+# action_masks(): the like-for-like baseline for maskable_capped_ppo. The rows are CVaR-PPO's (the paper's appendix
+# tables). Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update,
+# faster on CPU.
+
+default:
+  n_timesteps: !!float 1e6
+  policy: "MlpPolicy"
+
+CappedAutonomousVehicle-v0:
+  n_timesteps: !!float 4e5
+  n_envs: 4
+  n_steps: 500            # 4 * 500 = 2000 env steps per update
+  batch_size: 50
+  n_epochs: 1
+  policy: "MlpPolicy"
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-3
+  clip_range: 0.2
+  ent_coef: !!float 1e-5
+  max_grad_norm: 1.0
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
+  cvar_alpha: 0.05
+
+CappedGuardedMaze-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 10
+  n_steps: 1000            # 10 * 1000 = 10000 env steps per update
+  batch_size: 50
+  n_epochs: 6
+  policy: "MlpPolicy"
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-3
+  clip_range: 0.2
+  ent_coef: !!float 1e-5
+  max_grad_norm: 1.0
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
+  cvar_alpha: 0.05
+
+CappedGuardedMazeDiscrete-v0:
+  n_timesteps: !!float 2e5
+  n_envs: 4
+  n_steps: 1250            # 4 * 1250 = 5000 env steps per update
+  batch_size: 50
+  n_epochs: 6
+  policy: "MlpPolicy"
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-3
+  clip_range: 0.2
+  ent_coef: !!float 1e-5
+  max_grad_norm: 1.0
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
+  cvar_alpha: 0.2
