@@ -14,6 +14,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_normalize
@@ -34,7 +36,8 @@ def evaluate_returns(model: Any, env: VecEnv, n_episodes: int, deterministic: bo
     original rewards are used). Each env copy runs a fixed share of the episodes, so that short episodes are not
     over-represented (the same split as SB3's ``evaluate_policy``). The env is reset first.
 
-    :param model: An SB3 model (anything with ``predict(obs, state, episode_start, deterministic)``).
+    :param model: An SB3 model (anything with ``predict(obs, state, episode_start, deterministic)``). A model with
+        sb3-contrib's masked policy, on an env with ``action_masks()``, is given the env's masks at every step.
     :param env: The vectorised evaluation env.
     :param n_episodes: Number of episodes (positive).
     :param deterministic: Use the deterministic (mode) action instead of sampling from the policy.
@@ -50,11 +53,16 @@ def evaluate_returns(model: Any, env: VecEnv, n_episodes: int, deterministic: bo
     returns: list[float] = []
     episode_lengths: list[int] = []
     normalizer = unwrap_vec_normalize(env)
+    masked = isinstance(getattr(model, "policy", None), MaskableActorCriticPolicy) and is_masking_supported(env)
     observations = env.reset()
     states = None
     episode_starts = np.ones(n_envs, dtype=bool)
     while (counts < targets).any():
-        actions, states = model.predict(observations, state=states, episode_start=episode_starts, deterministic=deterministic)
+        # A masked policy (MaskableCappedPPO, ...) acts as in training: only the moves the env allows.
+        masks = {"action_masks": get_action_masks(env)} if masked else {}
+        actions, states = model.predict(
+            observations, state=states, episode_start=episode_starts, deterministic=deterministic, **masks
+        )
         observations, rewards, dones, _ = env.step(actions)
         if normalizer is not None:
             rewards = normalizer.get_original_reward()

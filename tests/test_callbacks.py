@@ -58,6 +58,38 @@ def test_evaluate_returns_sums_raw_rewards_without_monitor() -> None:
     np.testing.assert_array_equal(lengths, 3)
 
 
+class ForbiddenMoveEnv(gym.Env):
+    """Five-step episodes; action 1 costs 1 and is forbidden by ``action_masks()``, the others are free."""
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Box(0, 1, shape=(1,), dtype=np.float32)
+        self.action_space = spaces.Discrete(3)
+        self.t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, dtype=np.float32), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        return np.full(1, self.t / 5, dtype=np.float32), -float(action == 1), self.t >= 5, False, {}
+
+    def action_masks(self) -> np.ndarray:
+        return np.array([True, False, True])
+
+
+def test_evaluate_returns_gives_a_masked_policy_the_envs_action_masks() -> None:
+    from sb3_cvar import CappedPPO, MaskableCappedPPO
+
+    env = DummyVecEnv([ForbiddenMoveEnv] * 2)
+    tiny = dict(n_steps=16, batch_size=16, policy_kwargs=dict(net_arch=[4]), seed=0, device="cpu")
+    masked, _ = evaluate_returns(MaskableCappedPPO("MlpPolicy", env, **tiny), env, 40)
+    unmasked, _ = evaluate_returns(CappedPPO("MlpPolicy", env, **tiny), env, 40)
+    assert np.all(masked == 0.0)  # never the forbidden move
+    assert unmasked.min() < 0  # the same untrained network, without masks, takes it (about 1 move in 3)
+
+
 def test_logged_values_are_the_package_estimators_of_the_saved_episodes(tmp_path: Path) -> None:
     train_env = make_vec_env("CappedBetting-v0", n_envs=2)
     model = _model(train_env)
