@@ -110,7 +110,7 @@ CAPPED_ALGOS = ("capped_ppo", "maskable_capped_ppo")
 
 SUMMARY_COLUMNS = ["env", "algo", "min_cap", "seed", "env_steps", "final_batch_cvar", "final_eval_cvar", "alpha"]
 EXTRA_COLUMNS = ["variant", "last10_batch_cvar", "n_updates", "wall_time_s", "steps_per_s", "optimum", "reached_optimum"]
-EXTRA_COLUMNS += ["steps_to_90pct"]
+EXTRA_COLUMNS += ["steps_to_90pct", "steps_per_cpu_s"]
 CURVE_COLUMNS = ["env", "algo", "variant", "min_cap", "seed", "update", "env_steps", "batch_cvar", "batch_mean", "n_episodes"]
 
 SMOOTHING = 3  # updates averaged before "steps to 90%" counts as reached
@@ -374,6 +374,7 @@ def analyse_run(run: RunLogs) -> tuple[dict, pd.DataFrame] | None:
     env_steps = int(curve["env_steps"].iloc[-1])
     final = float(curve["batch_cvar"].iloc[-1])
     wall = float(run.done["wall_time_s"]) if run.done else math.nan
+    cpu = float(run.done.get("cpu_time_s", math.nan)) if run.done else math.nan  # recorded since 2026-12-13
     row = {
         "env": run.env,
         "algo": run.algo,
@@ -388,6 +389,7 @@ def analyse_run(run: RunLogs) -> tuple[dict, pd.DataFrame] | None:
         "n_updates": len(curve),
         "wall_time_s": wall,
         "steps_per_s": env_steps / wall if wall > 0 else math.nan,
+        "steps_per_cpu_s": env_steps / cpu if cpu > 0 else math.nan,
         "optimum": optimum,
         "reached_optimum": (final >= threshold) if math.isfinite(threshold) else math.nan,
         "steps_to_90pct": steps_to_threshold(curve["env_steps"].to_numpy(), curve["batch_cvar"].to_numpy(), threshold),
@@ -451,6 +453,7 @@ def aggregate(summary: pd.DataFrame) -> pd.DataFrame:
                 "seeds_reaching_optimum": f"{int(reached.astype(bool).sum())}/{len(reached)}" if len(reached) else "",
                 "median_steps_to_90pct": float(steps.median()) if len(steps) else math.nan,
                 "steps_per_s_per_core": float(group["steps_per_s"].mean()),
+                "steps_per_cpu_s": float(group["steps_per_cpu_s"].mean()),
                 "paper": PAPER_REFERENCE.get((env, algo), math.nan) if variant == "default" else math.nan,
             }
         )
@@ -587,7 +590,9 @@ def write_results_md(
         "a seed *reaches* the guard-avoiding route when its final batch CVaR is above half the best CVaR any policy",
         "through the guard can have (`route_threshold`; −32.7 at the paper's guard), and *steps to 90%* is the first",
         "update at which the smoothed batch CVaR crosses that line. Env steps/s per core: env steps over",
-        "the run's wall time (one process, one thread, start-up included, on a shared machine).",
+        "the run's wall time (one process, one thread, start-up included, on a shared machine); *per CPU s*: env",
+        "steps over the run's own CPU time (user + system, from `wait4`), its speed on a core of its own (recorded",
+        "for runs finished since 2026-12-13 only).",
         "",
         "## Final CVaR per (env, algorithm, minimum cap)",
         "",
@@ -597,15 +602,15 @@ def write_results_md(
     else:
         columns = ["env", "alpha", "label", "variant", "min_cap", "n_seeds", "final", "last10", "paper"]
         columns += ["final_eval_cvar_mean", "optimum", "seeds_reaching_optimum", "median_steps_to_90pct"]
-        columns += ["steps_per_s_per_core"]
+        columns += ["steps_per_s_per_core", "steps_per_cpu_s"]
         headers = ["env", "α", "algorithm", "variant", "min cap", "seeds", "final batch CVaR", f"last {LAST_K} updates"]
         headers += ["paper", "final eval CVaR"]
-        headers += ["optimum", "seeds reaching", "steps to 90%", "env steps/s/core"]
+        headers += ["optimum", "seeds reaching", "steps to 90%", "env steps/s/core", "env steps per CPU s"]
         lines += _markdown_table(agg, columns, headers)
     lines += ["", "## Runs", ""]
     if not summary.empty:
         columns = ["env", "algo", "variant", "min_cap", "seed", "env_steps", "final_batch_cvar", "last10_batch_cvar"]
-        columns += ["final_eval_cvar", "reached_optimum", "steps_to_90pct", "wall_time_s", "steps_per_s"]
+        columns += ["final_eval_cvar", "reached_optimum", "steps_to_90pct", "wall_time_s", "steps_per_s", "steps_per_cpu_s"]
         lines += _markdown_table(summary, columns, columns)
     unfinished = [run for run in runs if run.done is None]
     if unfinished:

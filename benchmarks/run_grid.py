@@ -242,7 +242,11 @@ def _train(run: Run, directory: Path, runs_dir: Path, n_timesteps: int | None, e
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     start = time.time()
     with (directory / "train.log").open("w") as log_file:
-        returncode = subprocess.call(cmd, cwd=REPO_ROOT, env=env, stdout=log_file, stderr=subprocess.STDOUT)
+        process = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, stdout=log_file, stderr=subprocess.STDOUT)
+        # wait4: this child's own CPU time (user + system), which a shared machine does not inflate as it does
+        # wall time; steps per CPU second is the run's speed on a core of its own.
+        _, status, usage = os.wait4(process.pid, 0)
+        returncode = process.returncode = os.waitstatus_to_exitcode(status)
     record = {
         "env": run.env,
         "algo": run.algo,
@@ -252,6 +256,7 @@ def _train(run: Run, directory: Path, runs_dir: Path, n_timesteps: int | None, e
         "command": cmd,
         "returncode": returncode,
         "wall_time_s": time.time() - start,
+        "cpu_time_s": usage.ru_utime + usage.ru_stime,
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     name = DONE_MARKER if returncode == 0 else "failed.json"

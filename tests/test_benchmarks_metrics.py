@@ -211,3 +211,13 @@ def test_guard_route_bound_holds_for_a_simulated_guard_route_policy(env_kwargs: 
     assert simulated >= bound - 12  # ... and a tight one (noise costs a few extra steps)
     assert route_threshold("CappedGuardedMaze-v0", 0.05, env_kwargs) == pytest.approx(bound / 2)
     assert np.isnan(route_threshold("CappedBetting-v0", 0.2))
+
+
+@pytest.mark.slow
+def test_run_one_trains_a_zoo_run_and_records_its_own_cpu_time(tmp_path: Path) -> None:
+    run = run_grid.Run("CappedBetting-v0", "ppo", 0)
+    small = ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1", "policy_kwargs:dict(net_arch=[8])"]
+    record = run_grid.run_one(run, tmp_path, n_timesteps=256, extra_params=small)
+    assert record["returncode"] == 0 and run_grid.is_done(run, tmp_path)
+    assert 0 < record["cpu_time_s"] and record["wall_time_s"] > 0
+    assert json.loads((run.directory(tmp_path) / run_grid.DONE_MARKER).read_text())["cpu_time_s"] == record["cpu_time_s"]
