@@ -25,6 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 
 import sb3_cvar.envs  # noqa: F401  (registers the environments)
 from sb3_cvar.common.risk import check_alpha, distribution_cvar, distribution_var
@@ -188,6 +189,10 @@ class _Model:
     def state_key(self, state: Any) -> Hashable:
         return state
 
+    def action_mask(self, state: Any) -> np.ndarray:
+        """The env's ``action_masks()`` in ``state`` (all actions allowed unless the env masks some)."""
+        return np.ones(self.n_actions, dtype=bool)
+
     def obs(self, state: Any, ret: float) -> np.ndarray:
         """The observation the registered env emits in augmented state ``(state, ret)``."""
         obs = self.core_obs(state)
@@ -258,6 +263,10 @@ class _AutonomousVehicleModel(_Model):
         done = reached or k + 1 >= env.max_steps
         return [(p, -c + bonus, (x + dx, y + dy, k + 1), done) for p, c in self.cost_dist[road]]
 
+    def action_mask(self, state: Any) -> np.ndarray:
+        x, y, _ = state
+        return np.array([self.env.road_type(x, y, action) is not None for action in range(self.n_actions)])
+
     def core_obs(self, state: Any) -> np.ndarray:
         x, y, _ = state
         return np.array([x / max(1, self.env.width - 1), y / max(1, self.env.height - 1)], dtype=np.float32)
@@ -322,11 +331,16 @@ def _policy_probs_fn(model: _Model, policy: Any, n_actions: int, deterministic: 
     if hasattr(policy, "policy") and hasattr(policy.policy, "get_distribution"):
         sb3_policy = policy.policy
 
+        masked = isinstance(sb3_policy, MaskableActorCriticPolicy)
+
         def sb3_probs(nodes: list[Node]) -> np.ndarray:
             obs = np.stack([model.obs(state, ret) for state, ret in nodes])
+            # A masked policy (MaskableCappedPPO, ...) acts on the env's action masks, as in training.
+            masks = {"action_masks": np.stack([model.action_mask(state) for state, _ in nodes])} if masked else {}
             with th.no_grad():
                 tensor = sb3_policy.obs_to_tensor(obs)[0]
-                probs = sb3_policy.get_distribution(tensor).distribution.probs.cpu().numpy().astype(np.float64)
+                distribution = sb3_policy.get_distribution(tensor, **masks).distribution
+                probs = distribution.probs.cpu().numpy().astype(np.float64)
             if deterministic:  # SB3's deterministic action for a Categorical is its mode
                 return np.eye(n_actions)[probs.argmax(axis=1)]
             return probs / probs.sum(axis=1, keepdims=True)
@@ -356,7 +370,8 @@ def return_distribution(env_id: str, policy: Any, deterministic: bool = False, *
     :param env_id: The registered environment id.
     :param policy: Either a function of the observation (as the registered env emits it, Σr feature included)
         returning an action or a vector of action probabilities, or an SB3 model with a ``Discrete`` action space
-        (its stochastic policy, read from ``model.policy.get_distribution``).
+        (its stochastic policy, read from ``model.policy.get_distribution``; for sb3-contrib's masked policies, as
+        ``MaskableCappedPPO``'s, with the env's action masks in every state).
     :param deterministic: Use the most likely action instead of the stochastic policy.
     :param env_kwargs: Keyword arguments of the environment.
     :return: The return distribution.

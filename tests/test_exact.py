@@ -199,6 +199,30 @@ def test_return_distribution_of_an_untrained_ppo_model_matches_its_monte_carlo()
     assert sample.mean() == pytest.approx(greedy.mean, abs=5 * sample.std() / np.sqrt(sample.size) + 1e-9)
 
 
+def test_return_distribution_of_a_masked_model_uses_the_envs_action_masks():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_cvar import MaskableCappedPPO
+    from sb3_cvar.callbacks import evaluate_returns
+
+    kwargs = {"max_steps": 8}
+    env = make_vec_env(AV, n_envs=8, seed=3, env_kwargs=kwargs)
+    model = MaskableCappedPPO("MlpPolicy", env, n_steps=64, batch_size=64, policy_kwargs={"net_arch": [8]}, seed=0)
+    dist = return_distribution(AV, model, **kwargs)
+    sample, _ = evaluate_returns(model, env, 2000)  # the env's own masks, step by step
+    exact_cdf = np.cumsum(dist.probs)
+    empirical_cdf = np.searchsorted(np.sort(sample), dist.values + 1e-9, side="right") / sample.size
+    assert np.max(np.abs(empirical_cdf - exact_cdf)) < 1.63 / np.sqrt(sample.size)
+    # The same network without masks waits off the grid (return 0 in some episodes): a different distribution.
+    unmasked = return_distribution(AV, lambda obs: _unmasked_probs(model, obs), **kwargs)
+    assert abs(unmasked.mean - dist.mean) > 0.5
+
+
+def _unmasked_probs(model, obs: np.ndarray) -> np.ndarray:
+    tensor = model.policy.obs_to_tensor(obs)[0]
+    return model.policy.get_distribution(tensor).distribution.probs.detach().numpy()[0]
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # The discrete guarded maze: closed form against Monte Carlo
 # ---------------------------------------------------------------------------------------------------------------
