@@ -6,6 +6,9 @@
 - ``av_masking``: on the autonomous vehicle, a move off the grid is a free way to wait out the 32 steps (the env
   leaves the agent in place; the paper's reference code masks such moves). Return Capping with and without
   invalid-action masking (``maskable_capped_ppo``).
+- ``av_n_envs``: the same 1000 env steps per update collected by 1 env copy (as the paper's code), 4 (the shipped
+  YAML) or 20: does vectorising speed runs up without changing the curves? Masked Return Capping on the
+  autonomous vehicle, whose updates are short (1 epoch), so that collecting dominates the run time.
 
 Each (study, variant, seed) is an RL Zoo training run under ``--runs-dir`` (skipped when its model exists). The
 table gives the CVaR_α of the training episodes (uncapped, from the Monitor files) ending in each tenth of the
@@ -17,8 +20,11 @@ budget, and is written to ``benchmarks/results/variants.md``.
 from __future__ import annotations
 
 import argparse
+import json
+import resource
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,7 +67,18 @@ STUDIES: dict[str, tuple[str, float, tuple[Variant, ...]]] = {
         0.05,
         (Variant("paper (no masking)", "capped_ppo"), Variant("invalid-action masking", "maskable_capped_ppo")),
     ),
+    "av_n_envs": (
+        "CappedAutonomousVehicle-v0",
+        0.05,
+        (
+            Variant("1 env x 1000 steps", "maskable_capped_ppo", ("n_envs:1", "n_steps:1000")),
+            Variant("4 envs x 250 steps (YAML)", "maskable_capped_ppo"),
+            Variant("20 envs x 50 steps", "maskable_capped_ppo", ("n_envs:20", "n_steps:50")),
+        ),
+    ),
 }
+
+TIMING_FILE = "timing.json"
 
 
 def slug(name: str) -> str:
@@ -79,8 +96,27 @@ def train(runs_dir: Path, study: str, variant: Variant, seed: int) -> Path:
         if variant.params:
             command += ["-params", *variant.params]
         print("+", " ".join(command), flush=True)
+        # Runs are sequential, so the change in the children's CPU time is this run's own (user + system).
+        cpu_before, wall_before = _children_cpu_seconds(), time.time()
         subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+        timing = {"wall_time_s": time.time() - wall_before, "cpu_time_s": _children_cpu_seconds() - cpu_before}
+        run = next(iter(folder.glob(pattern))).parent
+        (run / TIMING_FILE).write_text(json.dumps(timing) + "\n")
     return next(iter(folder.glob(pattern))).parent
+
+
+def _children_cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def steps_per_cpu_second(run: Path) -> float:
+    """:return: Env steps (from the Monitor files) per CPU second of the run, NaN if it was not timed."""
+    timing = run / TIMING_FILE
+    if not timing.is_file():
+        return float("nan")
+    steps = sum(read_monitor(path)["l"].sum() for path in run.glob("*.monitor.csv"))
+    return float(steps) / json.loads(timing.read_text())["cpu_time_s"]
 
 
 def tenths(run: Path, alpha: float) -> list[float]:
@@ -113,15 +149,20 @@ def main() -> None:
             "Paper hyperparameters (`hyperparams/`) unless the variant says otherwise. Training-episode CVaR per tenth",
             "of the budget; a seed is *optimal* when its last tenth is within 0.5 of the exact optimum.",
             "",
-            "| variant | seed | CVaR per tenth of the budget | last | optimal |",
-            "|---|---|---|---|---|",
+            "Env steps per CPU second: the run's own CPU time (one process, one thread), its speed on a core of its own.",
+            "",
+            "| variant | seed | CVaR per tenth of the budget | last | optimal | env steps per CPU s |",
+            "|---|---|---|---|---|---|",
         ]
         for variant in variants:
             for seed in args.seeds:
-                values = tenths(train(args.runs_dir, study, variant, seed), alpha)
+                run = train(args.runs_dir, study, variant, seed)
+                values = tenths(run, alpha)
                 cells = " ".join(f"{v:.1f}" for v in values)
                 optimal = "yes" if values[-1] >= optimum - 0.5 else "no"
-                lines.append(f"| {variant.name} | {seed} | {cells} | {values[-1]:.1f} | {optimal} |")
+                speed = steps_per_cpu_second(run)
+                speed_cell = f"{speed:.0f}" if np.isfinite(speed) else "not timed"
+                lines.append(f"| {variant.name} | {seed} | {cells} | {values[-1]:.1f} | {optimal} | {speed_cell} |")
                 print(lines[-1], flush=True)
     RESULTS.write_text("\n".join(lines) + "\n")
 
