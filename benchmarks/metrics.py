@@ -37,6 +37,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -90,6 +91,14 @@ PAPER_REFERENCE: dict[tuple[str, str], float] = {
     ("CappedLunarLander-v0", "cvar_ppo"): 140.0,
     ("CappedLunarLander-v0", "ppo"): 200.0,
 }
+
+#: The paper's own code (TorchRL, one env copy), run on this kind of machine at the betting game's appendix settings:
+#: final CVaR_0.2 after 1M steps of single unseeded runs, per (env, algo, variant), and its speed (issue 5's figures).
+PAPER_CODE_REFERENCE: dict[tuple[str, str, str], float] = {
+    ("CappedBetting-v0", "capped_ppo", "default"): 3.75,
+    ("CappedBetting-v0", "capped_ppo", "win_prob_0.88"): 20.5,
+}
+PAPER_CODE_STEPS_PER_S = 510.0
 
 ALGO_LABELS = {
     "capped_ppo": "Return Capping",
@@ -295,6 +304,16 @@ class RunLogs:
         candidates = sorted((self.root / self.algo).glob(f"{self.env}_*"))
         return candidates[-1] if candidates else None
 
+    def env_kwargs(self) -> dict:
+        """The run's env keyword arguments (RL Zoo's ``--env-kwargs``, from its ``args.yml``; ``{}`` if none)."""
+        assert self.zoo_dir is not None
+        path = self.zoo_dir / self.env / "args.yml"
+        if not path.is_file():
+            return {}
+        with path.open() as file:
+            args = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
+        return dict(args.get("env_kwargs") or {})
+
     def config(self) -> dict:
         """The run's ``config.yml`` (RL Zoo writes an OrderedDict; read with the zoo's own loader)."""
         assert self.zoo_dir is not None
@@ -322,17 +341,18 @@ def discover(runs_dir: Path) -> list[RunLogs]:
 
 
 @functools.cache
-def exact_optimum(env: str, alpha: float) -> float:
+def exact_optimum(env: str, alpha: float, env_kwargs: tuple[tuple[str, Any], ...] = ()) -> float:
     """
     The exact optimal CVaR_α of ``env`` from :mod:`sb3_cvar.exact`, NaN where it has none (or is not installed).
 
     :param env: Env id.
     :param alpha: CVaR level.
+    :param env_kwargs: The env's keyword arguments, as sorted ``(key, value)`` pairs.
     """
     try:
         from sb3_cvar.exact import optimal_cvar
 
-        return float(optimal_cvar(env, alpha).cvar)
+        return float(optimal_cvar(env, alpha, **dict(env_kwargs)).cvar)
     except Exception:  # no exact solution for this env (continuous state), or the module is not there yet
         return math.nan
 
@@ -368,8 +388,8 @@ def analyse_run(run: RunLogs) -> tuple[dict, pd.DataFrame] | None:
     curve = batch_curve(monitors, n_envs, int(n_steps), alpha)
     if curve.empty:
         return None
-    optimum = exact_optimum(run.env, alpha)
-    env_kwargs = config.get("env_kwargs") if isinstance(config.get("env_kwargs"), dict) else None
+    env_kwargs = run.env_kwargs()
+    optimum = exact_optimum(run.env, alpha, tuple(sorted(env_kwargs.items())))
     threshold = reach_threshold(optimum) if math.isfinite(optimum) else route_threshold(run.env, alpha, env_kwargs)
     env_steps = int(curve["env_steps"].iloc[-1])
     final = float(curve["batch_cvar"].iloc[-1])
@@ -455,6 +475,8 @@ def aggregate(summary: pd.DataFrame) -> pd.DataFrame:
                 "steps_per_s_per_core": float(group["steps_per_s"].mean()),
                 "steps_per_cpu_s": float(group["steps_per_cpu_s"].mean()),
                 "paper": PAPER_REFERENCE.get((env, algo), math.nan) if variant == "default" else math.nan,
+                "paper_code": PAPER_CODE_REFERENCE.get((env, algo, variant), math.nan),
+                "seeds_above_paper_code": _count_above(group["last10_batch_cvar"], (env, algo, variant)),
             }
         )
     return pd.DataFrame(rows)
@@ -524,6 +546,49 @@ def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     return written
+
+
+def _count_above(values: pd.Series, key: tuple[str, str, str]) -> str:
+    """``"k/n"``: seeds whose last-10-updates CVaR beats the paper code's final CVaR (empty if there is none)."""
+    reference = PAPER_CODE_REFERENCE.get(key)
+    if reference is None:
+        return ""
+    return f"{int((values > reference).sum())}/{len(values)}"
+
+
+def speed_lines(summary: pd.DataFrame) -> list[str]:
+    """
+    RESULTS.md lines comparing env steps per CPU second of the betting game's Return Capping runs (the paper's
+    hyperparameters) with the paper's own code.
+
+    :param summary: Per-run summary rows.
+    """
+    lines = [
+        "## Speed against the paper's code",
+        "",
+        f"The paper's public implementation (TorchRL, one env copy, its own PPO) does about {PAPER_CODE_STEPS_PER_S:.0f} env",
+        "steps/s per core on this kind of machine at the betting game's appendix settings (issue 5's measurement; its",
+        "code is not run here). Ours, same hyperparameters (5000 steps per update, 5 epochs, batch 50, 256-256 ReLU),",
+        "10 env copies, one process and one thread per run: env steps per CPU second of the whole run (start-up,",
+        "rollouts and updates). Final CVaR: the mean of the last 10 updates' batch CVaR, per seed; the paper code's",
+        "values are single unseeded runs after 1M steps.",
+        "",
+    ]
+    betting = summary[(summary["env"] == "CappedBetting-v0") & (summary["algo"] == "capped_ppo")]
+    betting = betting[np.isfinite(betting["steps_per_cpu_s"].astype(float))]
+    if betting.empty:
+        return [*lines, "No timed betting-game Return Capping run yet (CPU time is recorded since 2026-12-13).", ""]
+    lines += [
+        "| variant | seed | env steps | env steps per CPU s | × paper code | final CVaR (last 10) | paper code final CVaR |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in betting.itertuples():
+        reference = PAPER_CODE_REFERENCE.get((row.env, row.algo, row.variant), math.nan)
+        lines.append(
+            f"| {row.variant} | {row.seed} | {row.env_steps} | {row.steps_per_cpu_s:.0f} | "
+            f"{row.steps_per_cpu_s / PAPER_CODE_STEPS_PER_S:.2f} | {row.last10_batch_cvar:.2f} | {_fmt(reference)} |"
+        )
+    return [*lines, ""]
 
 
 def _fmt(value: object, digits: int = 3) -> str:
@@ -600,13 +665,15 @@ def write_results_md(
     if agg.empty:
         lines.append("No finished runs yet.")
     else:
-        columns = ["env", "alpha", "label", "variant", "min_cap", "n_seeds", "final", "last10", "paper"]
+        columns = ["env", "alpha", "label", "variant", "min_cap", "n_seeds", "final", "last10", "paper", "paper_code"]
+        columns += ["seeds_above_paper_code"]
         columns += ["final_eval_cvar_mean", "optimum", "seeds_reaching_optimum", "median_steps_to_90pct"]
         columns += ["steps_per_s_per_core", "steps_per_cpu_s"]
         headers = ["env", "α", "algorithm", "variant", "min cap", "seeds", "final batch CVaR", f"last {LAST_K} updates"]
-        headers += ["paper", "final eval CVaR"]
+        headers += ["paper", "paper code (1 run)", "seeds above it", "final eval CVaR"]
         headers += ["optimum", "seeds reaching", "steps to 90%", "env steps/s/core", "env steps per CPU s"]
         lines += _markdown_table(agg, columns, headers)
+    lines += ["", *speed_lines(summary)]
     lines += ["", "## Runs", ""]
     if not summary.empty:
         columns = ["env", "algo", "variant", "min_cap", "seed", "env_steps", "final_batch_cvar", "last10_batch_cvar"]

@@ -72,17 +72,25 @@ class Run:
     :param algo: RL Zoo algorithm name.
     :param seed: Random seed.
     :param min_cap: Minimum cap passed as ``-params min_cap:X``; ``None`` keeps the YAML's (the ``default`` variant).
+    :param env_kwargs: Env keyword arguments passed as RL Zoo's ``--env-kwargs key:value`` (values as typed there,
+        e.g. ``(("win_prob", "0.88"),)``); empty for the paper's env.
     """
 
     env: str
     algo: str
     seed: int
     min_cap: float | None = None
+    env_kwargs: tuple[tuple[str, str], ...] = ()
 
     @property
     def variant(self) -> str:
-        """Directory name of the minimum-cap variant: ``default`` or ``min_cap_<X>``."""
-        return "default" if self.min_cap is None else f"min_cap_{self.min_cap:g}"
+        """
+        Directory name of the variant: ``default``, or its parts joined by ``_``: ``min_cap_<X>`` and
+        ``<key>_<value>`` per env keyword argument (e.g. ``win_prob_0.88``, ``min_cap_16_win_prob_0.88``).
+        """
+        parts = [] if self.min_cap is None else [f"min_cap_{self.min_cap:g}"]
+        parts += [f"{key}_{value}" for key, value in self.env_kwargs]
+        return "_".join(parts) or "default"
 
     def directory(self, runs_dir: Path) -> Path:
         """
@@ -107,6 +115,8 @@ class Run:
         cmd += ["-f", str(folder), "--eval-freq", "-1", "--vec-env", "dummy", "--num-threads", "1"]
         if n_timesteps is not None:
             cmd += ["-n", str(n_timesteps)]
+        if self.env_kwargs:
+            cmd += ["--env-kwargs", *(f"{key}:{value}" for key, value in self.env_kwargs)]
         params = ([f"min_cap:{self.min_cap!r}"] if self.min_cap is not None else []) + list(extra_params)
         if params:
             cmd += ["-params", *params]
@@ -134,6 +144,7 @@ def build_grid(
     min_caps: str = "default",
     hyperparams_dir: Path = HYPERPARAMS_DIR,
     log: bool = True,
+    env_kwargs: Sequence[tuple[str, str]] = (),
 ) -> list[Run]:
     """
     The grid's runs in the order they are started: all default variants seed by seed first (so a partly finished
@@ -149,7 +160,9 @@ def build_grid(
         ``"variants"`` (only those other variants).
     :param hyperparams_dir: Folder of the YAML files.
     :param log: Print the pairs that are left out.
+    :param env_kwargs: Env keyword arguments of every run (see :class:`Run`).
     """
+    kwargs = tuple(env_kwargs)
     if min_caps not in ("default", "all", "variants"):
         raise ValueError(f"min_caps must be 'default', 'all' or 'variants', got {min_caps!r}")
     defaults: list[Run] = []
@@ -167,8 +180,8 @@ def build_grid(
                 caps = [cap for cap in MIN_CAPS.get(env, ()) if not math.isclose(cap, yaml_cap)]
             for seed in seeds:
                 if min_caps != "variants":
-                    defaults.append(Run(env, algo, seed))
-                variants += [Run(env, algo, seed, cap) for cap in caps]
+                    defaults.append(Run(env, algo, seed, env_kwargs=kwargs))
+                variants += [Run(env, algo, seed, cap, kwargs) for cap in caps]
     defaults.sort(key=lambda run: run.seed)  # stable: env/algo order kept within a seed
     variants.sort(key=lambda run: run.seed)
     return defaults + variants
@@ -275,6 +288,13 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default="default",
         help="default: the YAML's min_cap only; all: also the paper's other minimum caps; variants: only those",
     )
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=[],
+        metavar="KEY:VALUE",
+        help="env keyword arguments for every run (RL Zoo's --env-kwargs), e.g. win_prob:0.88; they name the variant",
+    )
     parser.add_argument("--workers", type=int, default=2, help="parallel training processes (one per core)")
     parser.add_argument("--runs-dir", type=Path, default=DEFAULT_RUNS_DIR)
     parser.add_argument("-n", "--n-timesteps", type=int, default=None, help="override n_timesteps (smoke tests only)")
@@ -301,7 +321,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = _parse_args(argv)
     runs_dir = args.runs_dir.resolve()
-    grid = build_grid(args.envs, args.algos, args.seeds, args.min_caps)
+    env_kwargs = []
+    for item in args.env_kwargs:
+        key, sep, value = item.partition(":")
+        if not sep or not key or not value:
+            raise SystemExit(f"--env-kwargs items must be KEY:VALUE, got {item!r}")
+        env_kwargs.append((key, value))
+    grid = build_grid(args.envs, args.algos, args.seeds, args.min_caps, env_kwargs=env_kwargs)
     todo = [run for run in grid if not is_done(run, runs_dir)]
     total, n_done = len(grid), len(grid) - len(todo)
     print(f"grid: {total} runs, {n_done} already done, {len(todo)} to run with {args.workers} workers", flush=True)

@@ -82,7 +82,15 @@ def test_steps_to_threshold_needs_a_smoothed_crossing() -> None:
     assert math.isnan(metrics.steps_to_threshold(steps, cvars, threshold=100.0))
 
 
-def _fake_run(runs_dir: Path, algo: str, seed: int, variant: str = "default", min_cap: float | None = None) -> None:
+def _fake_run(
+    runs_dir: Path,
+    algo: str,
+    seed: int,
+    variant: str = "default",
+    min_cap: float | None = None,
+    env_kwargs: dict | None = None,
+    cpu_time_s: float | None = None,
+) -> None:
     root = runs_dir / "CappedBetting-v0" / algo / variant / f"seed_{seed}"
     zoo = root / algo / "CappedBetting-v0_1"
     (zoo / "CappedBetting-v0").mkdir(parents=True)
@@ -94,11 +102,16 @@ def _fake_run(runs_dir: Path, algo: str, seed: int, variant: str = "default", mi
     for i in range(2):
         returns = list(rng.normal(size=8) + seed)
         _write_monitor(zoo / f"{i}.monitor.csv", returns, [6] * 8)  # one episode per update per env copy
-    (root / run_grid.DONE_MARKER).write_text(json.dumps({"returncode": 0, "wall_time_s": 2.0}))
+    if env_kwargs is not None:  # as RL Zoo writes args.yml: a list of [key, value] pairs
+        (zoo / "CappedBetting-v0" / "args.yml").write_text(yaml.dump({"env_kwargs": env_kwargs, "seed": seed}))
+    done = {"returncode": 0, "wall_time_s": 2.0}
+    if cpu_time_s is not None:
+        done["cpu_time_s"] = cpu_time_s
+    (root / run_grid.DONE_MARKER).write_text(json.dumps(done))
 
 
 def test_collect_writes_the_summary_columns_from_finished_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha: 1.0)
+    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha, env_kwargs=(): 1.0)
     for seed in (0, 1):
         _fake_run(tmp_path, "ppo", seed)
     _fake_run(tmp_path, "capped_ppo", 0, min_cap=0.0)
@@ -122,7 +135,7 @@ def test_collect_writes_the_summary_columns_from_finished_runs(tmp_path: Path, m
 
 
 def test_main_writes_results_and_a_generated_results_md(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha: math.nan)
+    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha, env_kwargs=(): math.nan)
     runs, results, md = tmp_path / "runs", tmp_path / "results", tmp_path / "RESULTS.md"
     _fake_run(runs, "ppo", 0)
     assert metrics.main(["--runs-dir", str(runs), "--results-dir", str(results), "--results-md", str(md)]) == 0
@@ -221,3 +234,36 @@ def test_run_one_trains_a_zoo_run_and_records_its_own_cpu_time(tmp_path: Path) -
     assert record["returncode"] == 0 and run_grid.is_done(run, tmp_path)
     assert 0 < record["cpu_time_s"] and record["wall_time_s"] > 0
     assert json.loads((run.directory(tmp_path) / run_grid.DONE_MARKER).read_text())["cpu_time_s"] == record["cpu_time_s"]
+
+
+def test_env_kwargs_variants_get_their_own_optimum_and_paper_code_comparison(tmp_path: Path, monkeypatch) -> None:
+    calls = []
+
+    def fake_optimum(env: str, alpha: float, env_kwargs: tuple = ()) -> float:
+        calls.append(env_kwargs)
+        return 30.0 if env_kwargs else 1.0
+
+    monkeypatch.setattr(metrics, "exact_optimum", fake_optimum)
+    _fake_run(tmp_path, "capped_ppo", 0, variant="win_prob_0.88", min_cap=0.0, env_kwargs={"win_prob": 0.88}, cpu_time_s=0.5)
+    _fake_run(tmp_path, "capped_ppo", 1, min_cap=0.0)
+    summary, _ = metrics.collect(tmp_path)
+    assert (("win_prob", 0.88),) in calls and () in calls
+    by_variant = summary.set_index("variant")
+    assert by_variant.loc["win_prob_0.88", "optimum"] == 30.0 and by_variant.loc["default", "optimum"] == 1.0
+    assert by_variant.loc["win_prob_0.88", "steps_per_cpu_s"] == 96 / 0.5
+    assert math.isnan(by_variant.loc["default", "steps_per_cpu_s"])  # a run finished before CPU time was recorded
+    table = metrics.aggregate(summary).set_index("variant")
+    assert table.loc["win_prob_0.88", "paper_code"] == 20.5 and table.loc["default", "paper_code"] == 3.75
+    assert table.loc["win_prob_0.88", "seeds_above_paper_code"] == "0/1"  # fake returns are about N(0, 1)
+    speed = "\n".join(metrics.speed_lines(summary))
+    assert "| win_prob_0.88 | 0 | 96 | 192 | 0.38 |" in speed and "| default |" not in speed
+
+
+def test_env_kwargs_name_the_variant_and_reach_the_zoo_command(tmp_path: Path) -> None:
+    run = run_grid.Run("CappedBetting-v0", "capped_ppo", 0, 16.0, (("win_prob", "0.88"),))
+    assert run.variant == "min_cap_16_win_prob_0.88"
+    assert run_grid.Run("CappedBetting-v0", "ppo", 0, env_kwargs=(("win_prob", "0.88"),)).variant == "win_prob_0.88"
+    cmd = run.command(tmp_path)
+    assert cmd[cmd.index("--env-kwargs") + 1] == "win_prob:0.88"
+    grid = run_grid.build_grid(["CappedBetting-v0"], ["ppo"], [0], "default", log=False, env_kwargs=[("win_prob", "0.88")])
+    assert [r.variant for r in grid] == ["win_prob_0.88"]
