@@ -689,6 +689,16 @@ def write_results_md(
         lines += [f"![{fig.stem}](results/{fig.name})" for fig in figures]
     lines += [
         "",
+        "## Related studies",
+        "",
+        "- `results/variants.md` (`python -m benchmarks.variants`): invalid-action masking on the autonomous vehicle,",
+        "  learning-rate decay and advantage normalisation on the discrete maze, and 1 / 4 / 20 env copies at the same",
+        "  1000 steps per update (curves and env steps per CPU second).",
+        "- `results/throughput.md` (`python -m benchmarks.throughput`): CappedPPO and CVaRPPO against SB3 PPO at the",
+        "  betting game's paper settings, and CappedPPO with 1 / 10 / 50 env copies at the same 5000 steps per update.",
+        "- The masked algorithms (`maskable_*`, `ppo_mask`) are the paper's methods with sb3-contrib's invalid-action",
+        "  masking, as the paper's reference code has on the grid envs; the unmasked rows are the specification's envs.",
+        "",
         "Per-run rows: `results/summary.csv`; per-update curves: `results/curves.csv`; aggregates:",
         "`results/aggregate.csv`. Every run is reproducible from its own `config.yml`, `args.yml` and `command.txt`.",
         "",
