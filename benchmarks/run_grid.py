@@ -3,17 +3,19 @@
 Every run is an ordinary RL Zoo training run at the paper's hyperparameters (this package's ``hyperparams/``)::
 
     python -m rl_zoo3.train --algo A --env E --seed S -f benchmarks/runs/E/A/VARIANT/seed_S \
-        --eval-freq -1 --vec-env dummy --num-threads 1 [-params min_cap:X]
+        --eval-freq -1 --vec-env dummy --num-threads 1 [--env-kwargs K:V] [-params min_cap:X]
 
 so each result is reproducible from the run's own ``config.yml`` / ``args.yml`` / ``command.txt``. A finished run
-writes ``done.json`` (command, return code, wall time) next to its zoo folder; finished runs are skipped, and an
-unfinished run directory (a grid stopped half-way) is deleted and the run started again, so re-running the same
-command continues a stopped grid.
+writes ``done.json`` (command, return code, wall time, the run's own CPU time) next to its zoo folder; finished
+runs are skipped, and an unfinished run directory (a grid stopped half-way) is deleted and the run started again,
+so re-running the same command continues a stopped grid.
 
 Examples::
 
     python -m benchmarks.run_grid --envs CappedBetting-v0 --algos capped_ppo cvar_ppo ppo --seeds 0 1 2
     python -m benchmarks.run_grid --envs CappedBetting-v0 --algos capped_ppo --min-caps all --seeds 0 1 2
+    python -m benchmarks.run_grid --envs CappedBetting-v0 --algos capped_ppo --env-kwargs win_prob:0.88
+    python -m benchmarks.run_grid --envs CappedGuardedMaze-v0 --algos capped_ppo ppo --cvar-eval 2000000 1000
     python -m benchmarks.run_grid --dry-run          # list the grid and what is already done
 
 Minimum-cap variants (``--min-caps all``) are the paper's three per env (appendix tables; ``MIN_CAPS`` below); the
