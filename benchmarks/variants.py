@@ -85,11 +85,16 @@ def slug(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name).strip("_")
 
 
-def train(runs_dir: Path, study: str, variant: Variant, seed: int) -> Path:
-    """:return: The RL Zoo run folder of (study, variant, seed), training it first if needed."""
+def train(runs_dir: Path, study: str, variant: Variant, seed: int, existing_only: bool = False) -> Path | None:
+    """
+    :return: The RL Zoo run folder of (study, variant, seed), training it first if needed (with ``existing_only``:
+        ``None`` instead of training).
+    """
     env_id = STUDIES[study][0]
     folder = runs_dir / study / slug(variant.name) / f"seed_{seed}"
     pattern = f"{variant.algo}/{env_id}_*/{env_id}.zip"
+    if not list(folder.glob(pattern)) and existing_only:
+        return None
     if not list(folder.glob(pattern)):
         command = [sys.executable, "-m", "rl_zoo3.train", "--algo", variant.algo, "--env", env_id, "--seed", str(seed),
                    "-f", str(folder), "--eval-freq", "-1", "--num-threads", "1"]  # fmt: skip
@@ -133,6 +138,7 @@ def main() -> None:
     parser.add_argument("--runs-dir", type=Path, default=Path("benchmarks/runs/variants"))
     parser.add_argument("--studies", nargs="+", default=list(STUDIES), choices=list(STUDIES))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--existing-only", action="store_true", help="write the table from finished runs, train none")
     args = parser.parse_args()
     lines = [
         "# Small studies beside the paper's grid",
@@ -156,7 +162,10 @@ def main() -> None:
         ]
         for variant in variants:
             for seed in args.seeds:
-                run = train(args.runs_dir, study, variant, seed)
+                run = train(args.runs_dir, study, variant, seed, args.existing_only)
+                if run is None:
+                    lines.append(f"| {variant.name} | {seed} | not run yet | | | |")
+                    continue
                 values = tenths(run, alpha)
                 cells = " ".join(f"{v:.1f}" for v in values)
                 optimal = "yes" if values[-1] >= optimum - 0.5 else "no"
