@@ -719,17 +719,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--results-md", type=Path, default=RESULTS_MD)
     parser.add_argument("--write-results", action="store_true", help="(the default) write CSVs, figures and RESULTS.md")
     parser.add_argument("--include-unfinished", action="store_true", help="also read runs still in progress (peek only)")
+    parser.add_argument(
+        "--from-results",
+        action="store_true",
+        help="rebuild aggregates, figures and RESULTS.md from the committed results/summary.csv and curves.csv "
+        "(no runs needed, e.g. in a fresh clone)",
+    )
     args = parser.parse_args(argv)
-    summary, curves = collect(args.runs_dir, args.include_unfinished)
-    aggregated = aggregate(summary) if not summary.empty else pd.DataFrame()
     args.results_dir.mkdir(parents=True, exist_ok=True)
-    summary.to_csv(args.results_dir / "summary.csv", index=False)
-    curves.to_csv(args.results_dir / "curves.csv", index=False, float_format="%.6g")
+    if args.from_results:
+        summary = pd.read_csv(args.results_dir / "summary.csv")
+        curves = pd.read_csv(args.results_dir / "curves.csv")
+        runs: list[RunLogs] = []
+    else:
+        summary, curves = collect(args.runs_dir, args.include_unfinished)
+        runs = discover(args.runs_dir)
+        summary.to_csv(args.results_dir / "summary.csv", index=False)
+        curves.to_csv(args.results_dir / "curves.csv", index=False, float_format="%.6g")
+    aggregated = aggregate(summary) if not summary.empty else pd.DataFrame()
     aggregated.to_csv(args.results_dir / "aggregate.csv", index=False)
     figures: list[Path] = []
     for env in sorted(curves["env"].unique()) if not curves.empty else []:
         figures += plot_env(env, curves, args.results_dir)
-    write_results_md(summary, aggregated, figures, discover(args.runs_dir), args.results_md)
+    write_results_md(summary, aggregated, figures, runs, args.results_md)
     print(f"{len(summary)} runs -> {args.results_dir} and {args.results_md}")
     return 0
 

@@ -267,3 +267,18 @@ def test_env_kwargs_name_the_variant_and_reach_the_zoo_command(tmp_path: Path) -
     assert cmd[cmd.index("--env-kwargs") + 1] == "win_prob:0.88"
     grid = run_grid.build_grid(["CappedBetting-v0"], ["ppo"], [0], "default", log=False, env_kwargs=[("win_prob", "0.88")])
     assert [r.variant for r in grid] == ["win_prob_0.88"]
+
+
+def test_results_md_can_be_rebuilt_from_the_committed_csvs_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha, env_kwargs=(): math.nan)
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    for seed in (0, 1):
+        _fake_run(runs, "ppo", seed)
+    assert metrics.main(["--runs-dir", str(runs), "--results-dir", str(results), "--results-md", str(tmp_path / "a.md")]) == 0
+    fresh = tmp_path / "fresh_clone_has_no_runs"
+    argv = ["--runs-dir", str(fresh), "--results-dir", str(results), "--results-md", str(tmp_path / "b.md"), "--from-results"]
+    assert metrics.main(argv) == 0
+    first, second = ((tmp_path / name).read_text() for name in ("a.md", "b.md"))
+    table = [line for line in first.splitlines() if line.startswith("| CappedBetting-v0 |")]
+    assert table and table == [line for line in second.splitlines() if line.startswith("| CappedBetting-v0 |")]
+    assert (results / "CappedBetting-v0_algorithms.png").is_file()
