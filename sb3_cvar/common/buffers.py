@@ -11,6 +11,7 @@ from collections.abc import Generator
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from sb3_contrib.common.maskable.buffers import MaskableDictRolloutBuffer, MaskableRolloutBuffer
 from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 
@@ -19,10 +20,34 @@ __all__ = [
     "MaskableMaskedRolloutBuffer",
     "MaskedDictRolloutBuffer",
     "MaskedRolloutBuffer",
+    "check_buffer_class",
+    "default_buffer_class",
 ]
 
 # Per-transition arrays flattened before sampling; "action_masks" exists in the Maskable... buffers only.
 _FLAT_FIELDS = ("actions", "values", "log_probs", "advantages", "returns", "action_masks")
+
+
+def check_buffer_class(buffer_class: Any, accepted: tuple[type, type]) -> None:
+    """
+    Refuse a ``rollout_buffer_class`` that is not one of an algorithm's buffers (or a subclass), at construction.
+
+    :param buffer_class: The ``rollout_buffer_class`` argument (``None`` is accepted: the algorithm picks one).
+    :param accepted: The algorithm's buffers: (flat observations, ``Dict`` observations).
+    """
+    if buffer_class is not None and not (isinstance(buffer_class, type) and issubclass(buffer_class, accepted)):
+        names = ", ".join(cls.__name__ for cls in accepted)
+        raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None), got {buffer_class!r}")
+
+
+def default_buffer_class(accepted: tuple[type, type], observation_space: spaces.Space) -> type:
+    """
+    :param accepted: The algorithm's buffers: (flat observations, ``Dict`` observations).
+    :param observation_space: The env's observation space.
+    :return: The one that fits the observation space.
+    """
+    flat_buffer, dict_buffer = accepted
+    return dict_buffer if isinstance(observation_space, spaces.Dict) else flat_buffer
 
 
 class _MaskedGetMixin:

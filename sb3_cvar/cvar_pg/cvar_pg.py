@@ -18,6 +18,8 @@ from sb3_cvar.common.buffers import (
     MaskableMaskedRolloutBuffer,
     MaskedDictRolloutBuffer,
     MaskedRolloutBuffer,
+    check_buffer_class,
+    default_buffer_class,
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
@@ -272,11 +274,7 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
         n_epochs = _check_positive_int(n_epochs, "n_epochs")
         ent_coef = _check_non_negative(ent_coef, "ent_coef")
         max_grad_norm = _check_non_negative(max_grad_norm, "max_grad_norm", strict=True)
-        if rollout_buffer_class is not None and not (
-            isinstance(rollout_buffer_class, type) and issubclass(rollout_buffer_class, self.weight_buffer_classes)
-        ):
-            names = ", ".join(cls.__name__ for cls in self.weight_buffer_classes)
-            raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None), got {rollout_buffer_class!r}")
+        check_buffer_class(rollout_buffer_class, self.weight_buffer_classes)
         super().__init__(
             policy,
             env,
@@ -312,8 +310,7 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         if self.rollout_buffer_class is None:
-            flat_buffer, dict_buffer = self.weight_buffer_classes
-            self.rollout_buffer_class = dict_buffer if isinstance(self.observation_space, spaces.Dict) else flat_buffer
+            self.rollout_buffer_class = default_buffer_class(self.weight_buffer_classes, self.observation_space)
         super()._setup_model()
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:

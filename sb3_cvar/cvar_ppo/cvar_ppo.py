@@ -11,7 +11,12 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_cvar.common.buffers import MaskedDictRolloutBuffer, MaskedRolloutBuffer
+from sb3_cvar.common.buffers import (
+    MaskedDictRolloutBuffer,
+    MaskedRolloutBuffer,
+    check_buffer_class,
+    default_buffer_class,
+)
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.common.validation import check_no_reward_normalization
@@ -65,11 +70,7 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         **ppo_kwargs: Any,
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
-        buffer_class = ppo_kwargs.get("rollout_buffer_class")
-        accepted = self.selection_buffer_classes
-        if buffer_class is not None and not (isinstance(buffer_class, type) and issubclass(buffer_class, accepted)):
-            names = ", ".join(cls.__name__ for cls in self.selection_buffer_classes)
-            raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None), got {buffer_class!r}")
+        check_buffer_class(ppo_kwargs.get("rollout_buffer_class"), self.selection_buffer_classes)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
         check_no_reward_normalization(self._vec_normalize_env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
@@ -79,8 +80,7 @@ class CVaRPPOMixin(EpisodeReturnMixin):
 
     def _setup_model(self) -> None:
         if self.rollout_buffer_class is None:
-            flat_buffer, dict_buffer = self.selection_buffer_classes
-            self.rollout_buffer_class = dict_buffer if isinstance(self.observation_space, spaces.Dict) else flat_buffer
+            self.rollout_buffer_class = default_buffer_class(self.selection_buffer_classes, self.observation_space)
         super()._setup_model()  # type: ignore[misc]
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
