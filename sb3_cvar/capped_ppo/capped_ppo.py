@@ -21,6 +21,7 @@ from sb3_cvar.common.capping import adjusted_rewards, check_cap_params, check_mi
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardAdjustment
 from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
+from sb3_cvar.common.training import TrainingOptionsMixin
 from sb3_cvar.common.validation import check_no_reward_normalization
 
 __all__ = ["CappedPPO", "ReturnCappingMixin"]
@@ -185,7 +186,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap)
 
 
-class CappedPPO(ReturnCappingMixin, PPO):
+class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
     """
     Return Capping: PPO on episode returns capped at ``C``, where ``C`` tracks the ``VaR_α`` of the current policy.
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 from sb3_contrib import MaskablePPO
 
 from sb3_cvar.capped_ppo.capped_ppo import ReturnCappingMixin
+from sb3_cvar.common.training import TrainingOptionsMixin
 
 __all__ = ["MaskableCappedPPO"]
 
 
-class MaskableCappedPPO(ReturnCappingMixin, MaskablePPO):  # type: ignore[misc]  # learn() takes use_masking via **kwargs
+class MaskableCappedPPO(ReturnCappingMixin, TrainingOptionsMixin, MaskablePPO):  # type: ignore[misc]  # learn() takes use_masking via **kwargs
     """
     :class:`~sb3_cvar.CappedPPO` whose policy never takes an action the env's ``action_masks()`` forbids.
 

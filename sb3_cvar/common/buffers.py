@@ -22,6 +22,7 @@ __all__ = [
     "MaskedRolloutBuffer",
     "check_buffer_class",
     "default_buffer_class",
+    "flatten_rollout",
 ]
 
 # Per-transition arrays flattened before sampling; "action_masks" exists in the Maskable... buffers only.
@@ -48,6 +49,27 @@ def default_buffer_class(accepted: tuple[type, type], observation_space: spaces.
     """
     flat_buffer, dict_buffer = accepted
     return dict_buffer if isinstance(observation_space, spaces.Dict) else flat_buffer
+
+
+def flatten_rollout(buffer: Any) -> None:
+    """
+    Flatten a full rollout buffer's per-transition arrays to ``(n_envs * n_steps, ...)`` (env-major), as SB3's
+    ``RolloutBuffer.get()`` does on its first call, so that transitions can be indexed directly; once only.
+
+    :param buffer: An SB3 (or sb3-contrib) rollout buffer.
+    """
+    if buffer.generator_ready:
+        return
+    flatten = buffer.swap_and_flatten
+    if isinstance(buffer.observations, dict):
+        for key, obs in buffer.observations.items():
+            buffer.observations[key] = flatten(obs)
+    else:
+        buffer.observations = flatten(buffer.observations)
+    for name in _FLAT_FIELDS:
+        if hasattr(buffer, name):
+            setattr(buffer, name, flatten(getattr(buffer, name)))
+    buffer.generator_ready = True
 
 
 class _MaskedGetMixin:
@@ -85,23 +107,9 @@ class _MaskedGetMixin:
         """:return: Flat (env-major, as after ``swap_and_flatten``) indices of the selected transitions."""
         return np.flatnonzero(self.sample_mask.swapaxes(0, 1).ravel())
 
-    def _flatten_once(self) -> None:
-        if self.generator_ready:
-            return
-        flatten = self.swap_and_flatten  # type: ignore[attr-defined]
-        if isinstance(self.observations, dict):
-            for key, obs in self.observations.items():
-                self.observations[key] = flatten(obs)
-        else:
-            self.observations = flatten(self.observations)
-        for name in _FLAT_FIELDS:
-            if hasattr(self, name):
-                setattr(self, name, flatten(getattr(self, name)))
-        self.generator_ready = True
-
     def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:
         assert self.full, "the rollout buffer must be full before sampling"
-        self._flatten_once()
+        flatten_rollout(self)
         indices = np.random.permutation(self.selected_indices())
         if batch_size is None:
             batch_size = max(len(indices), 1)

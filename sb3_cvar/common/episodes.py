@@ -150,12 +150,21 @@ class EpisodeRecorderVecEnv(VecEnvWrapper):
     :param venv: The algorithm's training env.
     :param episodes: Where returns are recorded.
     :param adjustment: Optional reward adjustment applied to every step.
+    :param reward_scale: Factor on the (adjusted) rewards handed to the algorithm, after the returns are recorded
+        (see :mod:`sb3_cvar.common.training`): returns, caps and VaR stay in raw units.
     """
 
-    def __init__(self, venv: VecEnv, episodes: EpisodeReturns, adjustment: RewardAdjustment | None = None) -> None:
+    def __init__(
+        self,
+        venv: VecEnv,
+        episodes: EpisodeReturns,
+        adjustment: RewardAdjustment | None = None,
+        reward_scale: float = 1.0,
+    ) -> None:
         super().__init__(venv)
         self.episodes = episodes
         self.adjustment = adjustment
+        self.reward_scale = reward_scale
 
     def reset(self) -> Any:
         return self.venv.reset()
@@ -165,6 +174,8 @@ class EpisodeRecorderVecEnv(VecEnvWrapper):
         previous, current = self.episodes.record(rewards, dones)
         if self.adjustment is not None:
             rewards = np.asarray(self.adjustment(previous, current, rewards), dtype=np.float32)
+        if self.reward_scale != 1.0:
+            rewards = (np.asarray(rewards, dtype=np.float64) * self.reward_scale).astype(np.float32)
         return obs, rewards, dones, infos
 
 
@@ -222,6 +233,7 @@ class EpisodeReturnMixin:
         if recorder is None or recorder.venv is not env or recorder.episodes is not self.episode_returns:
             recorder = self._recorder_venv = EpisodeRecorderVecEnv(env, self.episode_returns)
         recorder.adjustment = self._reward_adjustment()
+        recorder.reward_scale = float(getattr(self, "reward_scale", 1.0))
         self.episode_returns.begin_rollout()
         # Extra arguments (e.g. MaskablePPO's use_masking) go through unchanged.
         completed = super().collect_rollouts(recorder, callback, rollout_buffer, n_rollout_steps, *args, **kwargs)  # type: ignore[misc]

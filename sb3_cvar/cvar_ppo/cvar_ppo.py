@@ -19,6 +19,7 @@ from sb3_cvar.common.buffers import (
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
+from sb3_cvar.common.training import TrainingOptionsMixin
 from sb3_cvar.common.validation import check_no_reward_normalization
 
 __all__ = ["CVaRPPO", "CVaRPPOMixin", "worst_episode_mask"]
@@ -108,7 +109,7 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         super().train()  # type: ignore[misc]
 
 
-class CVaRPPO(CVaRPPOMixin, PPO):  # type: ignore[misc]
+class CVaRPPO(CVaRPPOMixin, TrainingOptionsMixin, PPO):  # type: ignore[misc]
     """
     CVaR-PPO: the PPO clipped objective (policy and value loss) over the transitions of the worst-α episodes only.
 

@@ -5,12 +5,13 @@ from __future__ import annotations
 from sb3_contrib import MaskablePPO
 
 from sb3_cvar.common.buffers import MaskableMaskedDictRolloutBuffer, MaskableMaskedRolloutBuffer
+from sb3_cvar.common.training import TrainingOptionsMixin
 from sb3_cvar.cvar_ppo.cvar_ppo import CVaRPPOMixin
 
 __all__ = ["MaskableCVaRPPO"]
 
 
-class MaskableCVaRPPO(CVaRPPOMixin, MaskablePPO):  # type: ignore[misc]  # learn() takes use_masking via **kwargs
+class MaskableCVaRPPO(CVaRPPOMixin, TrainingOptionsMixin, MaskablePPO):  # type: ignore[misc]  # learn() takes use_masking via **kwargs
     """
     :class:`~sb3_cvar.CVaRPPO` whose policy never takes an action the env's ``action_masks()`` forbids: the
     like-for-like CVaR-PPO baseline for :class:`~sb3_cvar.MaskableCappedPPO` on the grid envs (the paper's reference

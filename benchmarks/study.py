@@ -1,0 +1,177 @@
+"""Return Capping training study (issue 9): one change at a time from SB3's PPO defaults, several seeds per arm.
+
+Each arm is a set of RL Zoo ``-params`` overrides of the shipped YAML row (the options of
+:mod:`sb3_cvar.common.training` and a few SB3 arguments). Every (arm, env, algo, seed) is an ordinary run of
+``benchmarks.run_grid`` under ``benchmarks/runs/study/<arm>/`` (resumable: finished runs are skipped), so the
+summary and per-update curves come from :mod:`benchmarks.metrics`, as for the paper's grid.
+
+Selection criterion, fixed before the screen was run:
+
+1. Screen on the discrete Guarded Maze (100k steps, α = 0.2, optimum −4): an arm's score is the number of seeds whose
+   mean batch CVaR over the last 10 updates is within 10% of the optimum (≥ −4.4); ties are broken by the mean of
+   that figure over seeds. An arm is better than SB3's defaults only if it scores strictly more seeds.
+2. The best one or two arms are run on the masked autonomous vehicle (400k): they must keep every seed ≥ 26.0.
+3. They are then confirmed on the betting game (p = 0.88 and 0.8) and the continuous maze against SB3's defaults.
+
+Examples::
+
+    python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
+    python -m benchmarks.study --envs CappedAutonomousVehicle-v0 --algo maskable_capped_ppo --arms sb3_default reference
+    python -m benchmarks.study --table-only        # rewrite results/study.{csv,md} from the runs on disk
+
+``--update-results`` writes ``benchmarks/results/study.csv`` (one row per run), ``study_curves.csv`` (per-update
+batch CVaR) and ``study.md``; without it the table is only printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+import pandas as pd
+
+from benchmarks.metrics import collect, t_interval
+from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one
+
+__all__ = ["ARMS", "TARGETS", "main", "study_tables"]
+
+STUDY_DIR = REPO_ROOT / "benchmarks" / "runs" / "study"
+RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
+
+_REFERENCE = (
+    "reward_scale:0.00390625",
+    "advantage_normalization:'rollout'",
+    "recompute_advantages:True",
+    "value_loss:'huber'",
+    "vf_coef:1.0",
+    "minibatch_sampling:'replacement'",
+)
+_ORTHO_OFF = (
+    'policy_kwargs:"dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, '
+    'optimizer_kwargs=dict(fused=True))"'
+)
+
+#: Arm name -> (description, RL Zoo ``-params`` items on top of the YAML row).
+ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "sb3_default": ("the shipped YAML row (SB3's PPO defaults)", ()),
+    "reward_scale": ("rewards / 256 for learning (1)", ("reward_scale:0.00390625",)),
+    "rollout_norm": ("advantages standardised over the rollout (2)", ("advantage_normalization:'rollout'",)),
+    "no_adv_norm": ("no advantage standardisation", ("advantage_normalization:'none'",)),
+    "recompute_adv": ("GAE recomputed every epoch (3)", ("recompute_advantages:True",)),
+    "huber_vf1": ("smooth-L1 value loss, vf_coef 1 (4)", ("value_loss:'huber'", "vf_coef:1.0")),
+    "default_init": ("PyTorch default initialisation (5)", (_ORTHO_OFF,)),
+    "replacement": ("minibatches drawn with replacement (6)", ("minibatch_sampling:'replacement'",)),
+    "lin_lr": ("linear learning-rate decay", ("learning_rate:'lin_1e-3'",)),
+    "reference": ("(1)-(6) together: the reference code's training", (*_REFERENCE, _ORTHO_OFF)),
+    "scale_rollout": ("(1) + (2)", ("reward_scale:0.00390625", "advantage_normalization:'rollout'")),
+    "scale_lin_lr": ("(1) + linear learning-rate decay", ("reward_scale:0.00390625", "learning_rate:'lin_1e-3'")),
+}
+
+#: Per env: (threshold a seed's last-10 batch CVaR must reach, what it means).
+TARGETS: dict[str, tuple[float, str]] = {
+    "CappedGuardedMazeDiscrete-v0": (-4.4, "within 10% of the optimum −4"),
+    "CappedAutonomousVehicle-v0": (26.0, "≥ 26.0 (optimum 26.34)"),
+    "CappedBetting-v0": (20.5, "≥ 20.5 at p = 0.88 (the paper code's run)"),
+    "CappedGuardedMaze-v0": (-7.0, "≥ −7 (guard-avoiding, the paper's figure)"),
+    "CappedLunarLander-v0": (200.0, "≥ 200"),
+}
+
+
+def _runs(envs: Sequence[str], algo: str, arms: Sequence[str], seeds: Sequence[int], env_kwargs: tuple) -> list:
+    return [(arm, Run(env, algo, seed, env_kwargs=env_kwargs)) for seed in seeds for arm in arms for env in envs]
+
+
+def study_tables(study_dir: Path = STUDY_DIR) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    :param study_dir: Root of the study's runs (one folder per arm).
+    :return: ``(summary, curves)`` of every finished run, with an ``arm`` column.
+    """
+    summaries, curves = [], []
+    for arm_dir in sorted(path for path in study_dir.iterdir() if path.is_dir()) if study_dir.is_dir() else []:
+        summary, curve = collect(arm_dir)
+        summaries.append(summary.assign(arm=arm_dir.name))
+        curves.append(curve.assign(arm=arm_dir.name))
+    if not summaries:
+        return pd.DataFrame(), pd.DataFrame()
+    return pd.concat(summaries, ignore_index=True), pd.concat(curves, ignore_index=True)
+
+
+def markdown(summary: pd.DataFrame) -> list[str]:
+    """The study's tables: per (env, variant), one row per arm with its seeds' last-10 batch CVaR."""
+    lines = ["# Return Capping training study (issue 9)", "", "Generated by `python -m benchmarks.study --table-only "
+             "--update-results` from the runs under `benchmarks/runs/study/`; the criterion is in the script's "
+             "docstring. Figures: mean batch CVaR over each run's last 10 updates.", ""]  # fmt: skip
+    for (env, variant, algo), group in summary.groupby(["env", "variant", "algo"], sort=True):
+        threshold, meaning = TARGETS.get(env, (math.nan, ""))
+        lines += [f"## {env} ({variant}), {algo}", "", f"A seed counts when its figure is {meaning}.", "",
+                  "| arm | what changes | seeds at target | mean ± 95% CI | per seed |", "|---|---|---|---|---|"]  # fmt: skip
+        rows = []
+        for arm, runs in group.groupby("arm"):
+            values = runs.sort_values("seed")["last10_batch_cvar"].to_numpy()
+            hits = int((values >= threshold).sum()) if math.isfinite(threshold) else 0
+            mean, half = t_interval(values)
+            rows.append((-hits, -mean, arm, values, hits, mean, half, runs.sort_values("seed")["seed"].tolist()))
+        for _, _, arm, values, hits, mean, half, seeds in sorted(rows):
+            per_seed = ", ".join(f"{seed}: {value:.2f}" for seed, value in zip(seeds, values, strict=True))
+            ci = f"{mean:.2f} ± {half:.2f}" if math.isfinite(half) else f"{mean:.2f}"
+            lines.append(f"| {arm} | {ARMS.get(arm, ('?',))[0]} | {hits}/{len(values)} | {ci} | {per_seed} |")
+        lines.append("")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    Command-line entry point.
+
+    :param argv: Arguments (``sys.argv[1:]`` when ``None``).
+    :return: 0 when every requested run finished.
+    """
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--envs", nargs="+", default=["CappedGuardedMazeDiscrete-v0"])
+    parser.add_argument("--algo", default="capped_ppo")
+    parser.add_argument("--arms", nargs="+", default=["all"], help=f"'all' or some of {list(ARMS)}")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    parser.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY:VALUE")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--table-only", action="store_true", help="train nothing, only summarise the runs on disk")
+    parser.add_argument("--update-results", action="store_true", help="write benchmarks/results/study.{csv,md}")
+    args = parser.parse_args(argv)
+    arms = list(ARMS) if args.arms == ["all"] else args.arms
+    unknown = [arm for arm in arms if arm not in ARMS]
+    if unknown:
+        parser.error(f"unknown arms {unknown}; known: {list(ARMS)}")
+    env_kwargs = tuple(tuple(item.split(":", 1)) for item in args.env_kwargs)
+    failures = 0
+    if not args.table_only:
+        todo = [(arm, run) for arm, run in _runs(args.envs, args.algo, arms, args.seeds, env_kwargs)
+                if not is_done(run, STUDY_DIR / arm)]  # fmt: skip
+        print(f"study: {len(todo)} runs to do", flush=True)
+        with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
+            futures = {pool.submit(run_one, run, STUDY_DIR / arm, None, ARMS[arm][1]): (arm, run) for arm, run in todo}
+            for future in as_completed(futures):
+                arm, run = futures[future]
+                record = future.result()
+                failures += record.get("returncode") not in (0, None)
+                print(f"{arm} {run.env} {run.variant} seed {run.seed}: rc={record.get('returncode')} "
+                      f"in {record.get('wall_time_s', 0):.0f}s", flush=True)  # fmt: skip
+    summary, curves = study_tables()
+    if summary.empty:
+        print("no finished study runs yet")
+        return 1 if failures else 0
+    text = "\n".join(markdown(summary)) + "\n"
+    print(text)
+    if args.update_results:
+        columns = ["arm", "env", "variant", "algo", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar",
+                   "final_eval_cvar", "optimum", "steps_per_cpu_s"]  # fmt: skip
+        summary[columns].sort_values(["env", "variant", "algo", "arm", "seed"]).to_csv(RESULTS_DIR / "study.csv", index=False)
+        curves.to_csv(RESULTS_DIR / "study_curves.csv", index=False, float_format="%.6g")
+        (RESULTS_DIR / "study.md").write_text(text)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

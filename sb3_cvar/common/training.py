@@ -1,0 +1,339 @@
+"""How the PPO-based algorithms train: options beside SB3's PPO defaults, shared by CappedPPO and CVaRPPO.
+
+The paper's reference implementation (Mead et al., 2025; its own PPO on TorchRL) trains differently from SB3's
+``PPO`` in several ways (``shared/specs/algorithms.md``, "How the paper's reference implementation trains"). Each
+difference is one option here, so that a study can switch them on one at a time:
+
+- ``reward_scale``: the rewards PPO learns from are multiplied by it (the reference code divides by 256). Caps, VaR,
+  CVaR, the Monitor files and ``rollout/ep_rew_mean`` stay in the env's raw units; only the critic and advantages
+  see scaled rewards.
+- ``advantage_normalization``: ``"minibatch"`` (SB3: follows ``normalize_advantage``, per minibatch), ``"rollout"``
+  (standardised once over every transition of the rollout, before any CVaR-PPO selection, as TorchRL's
+  ``GAE(average_gae=True)``), or ``"none"``.
+- ``recompute_advantages``: GAE recomputed with the current critic at the start of every epoch after the first.
+  Timeout bootstraps already added to the rewards at collection are kept (this package's envs terminate at their
+  horizons, so they have none).
+- ``value_loss``: ``"mse"`` (SB3) or ``"huber"`` (smooth-L1, δ = 1 in the learning units, i.e. after
+  ``reward_scale``). The coefficient stays SB3's ``vf_coef``, value clipping SB3's ``clip_range_vf``.
+- ``minibatch_sampling``: ``"permutation"`` (SB3: every transition once per epoch) or ``"replacement"`` (the
+  same number of minibatches per epoch, each drawn uniformly with replacement).
+
+The two remaining differences are SB3 arguments already: PyTorch's default initialisation is
+``policy_kwargs=dict(ortho_init=False)``, a linear learning-rate decay is RL Zoo's ``learning_rate: lin_1e-3``.
+
+With every option at its default, training is SB3's own ``PPO.train()`` (or sb3-contrib's ``MaskablePPO.train()``),
+unchanged. Otherwise :meth:`TrainingOptionsMixin.train` runs the PPO update of Schulman et al. (2017) written here,
+which with default options computes exactly what SB3's does (a test checks it, parameter for parameter).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.utils import explained_variance
+from torch.nn import functional as F
+
+from sb3_cvar.common.buffers import flatten_rollout
+
+__all__ = [
+    "ADVANTAGE_NORMALIZATIONS",
+    "MINIBATCH_SAMPLINGS",
+    "TRAINING_OPTION_DEFAULTS",
+    "VALUE_LOSSES",
+    "TrainingOptionsMixin",
+    "check_training_options",
+    "generalized_advantages",
+]
+
+ADVANTAGE_NORMALIZATIONS = ("minibatch", "rollout", "none")
+VALUE_LOSSES = ("mse", "huber")
+MINIBATCH_SAMPLINGS = ("permutation", "replacement")
+
+#: The options and their defaults (SB3's behaviour).
+TRAINING_OPTION_DEFAULTS: dict[str, Any] = {
+    "reward_scale": 1.0,
+    "advantage_normalization": "minibatch",
+    "recompute_advantages": False,
+    "value_loss": "mse",
+    "minibatch_sampling": "permutation",
+}
+
+
+def _choice(value: Any, name: str, accepted: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in accepted:
+        raise ValueError(f"{name} must be one of {accepted}, got {value!r}")
+    return value
+
+
+def check_training_options(
+    reward_scale: Any,
+    advantage_normalization: Any,
+    recompute_advantages: Any,
+    value_loss: Any,
+    minibatch_sampling: Any,
+) -> dict[str, Any]:
+    """
+    Validate the training options (see the module docstring).
+
+    :param reward_scale: Positive finite factor on the rewards PPO learns from.
+    :param advantage_normalization: One of ``ADVANTAGE_NORMALIZATIONS``.
+    :param recompute_advantages: A bool.
+    :param value_loss: One of ``VALUE_LOSSES``.
+    :param minibatch_sampling: One of ``MINIBATCH_SAMPLINGS``.
+    :return: The options by name, ``reward_scale`` as a float.
+    :raises ValueError: Naming the offending parameter and its accepted values.
+    """
+    try:
+        scale = float(reward_scale)
+    except (TypeError, ValueError):
+        raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}") from None
+    if isinstance(reward_scale, bool) or not math.isfinite(scale) or scale <= 0.0:
+        raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+    if not isinstance(recompute_advantages, (bool, np.bool_)):
+        raise ValueError(f"recompute_advantages must be True or False, got {recompute_advantages!r}")
+    return {
+        "reward_scale": scale,
+        "advantage_normalization": _choice(advantage_normalization, "advantage_normalization", ADVANTAGE_NORMALIZATIONS),
+        "recompute_advantages": bool(recompute_advantages),
+        "value_loss": _choice(value_loss, "value_loss", VALUE_LOSSES),
+        "minibatch_sampling": _choice(minibatch_sampling, "minibatch_sampling", MINIBATCH_SAMPLINGS),
+    }
+
+
+def generalized_advantages(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    episode_starts: np.ndarray,
+    last_values: np.ndarray,
+    dones: np.ndarray,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """
+    GAE(γ, λ) (Schulman et al., 2016, Equation 16) over a rollout of shape ``(n_steps, n_envs)``.
+
+    ``A_t = δ_t + γλ (1 - d_{t+1}) A_{t+1}`` with ``δ_t = r_t + γ (1 - d_{t+1}) V(s_{t+1}) - V(s_t)``, where
+    ``d_{t+1}`` is whether step ``t`` ended its episode (the next step's ``episode_start``, or ``dones`` at the end).
+
+    :param rewards: Rewards ``r_t``.
+    :param values: Critic values ``V(s_t)``.
+    :param episode_starts: Whether ``s_t`` began an episode.
+    :param last_values: ``V`` of the observation after the rollout, shape ``(n_envs,)``.
+    :param dones: Whether the rollout's last step ended an episode, shape ``(n_envs,)``.
+    :param gamma: Discount.
+    :param gae_lambda: GAE λ.
+    :return: ``(advantages, returns)`` with ``returns = advantages + values`` (the critic's TD(λ) target).
+    """
+    n_steps = rewards.shape[0]
+    advantages = np.zeros_like(rewards, dtype=np.float32)
+    next_nonterminal = 1.0 - np.asarray(dones, dtype=np.float32)
+    next_values = np.asarray(last_values, dtype=np.float32)
+    running = np.zeros(rewards.shape[1:], dtype=np.float32)
+    for step in reversed(range(n_steps)):
+        delta = rewards[step] + gamma * next_values * next_nonterminal - values[step]
+        running = delta + gamma * gae_lambda * next_nonterminal * running
+        advantages[step] = running
+        next_nonterminal = 1.0 - episode_starts[step].astype(np.float32)
+        next_values = values[step]
+    return advantages, advantages + values
+
+
+class TrainingOptionsMixin:
+    """
+    The training options of the module docstring, for an SB3 ``PPO`` or sb3-contrib ``MaskablePPO`` subclass (in the
+    bases before the SB3 class). Its constructor takes the options as keywords and passes the rest on.
+    """
+
+    # Provided by the SB3 algorithm this is mixed into.
+    policy: Any
+    rollout_buffer: Any
+    action_space: spaces.Space
+    logger: Any
+    n_epochs: int
+    batch_size: int
+    gamma: float
+    gae_lambda: float
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    target_kl: float | None
+    normalize_advantage: bool
+    clip_range: Any
+    clip_range_vf: Any
+    verbose: int
+    _current_progress_remaining: float
+    _n_updates: int
+    _last_obs: Any
+    _last_episode_starts: Any
+
+    def __init__(
+        self,
+        *args: Any,
+        reward_scale: float = 1.0,
+        advantage_normalization: str = "minibatch",
+        recompute_advantages: bool = False,
+        value_loss: str = "mse",
+        minibatch_sampling: str = "permutation",
+        **kwargs: Any,
+    ) -> None:
+        options = check_training_options(
+            reward_scale, advantage_normalization, recompute_advantages, value_loss, minibatch_sampling
+        )
+        super().__init__(*args, **kwargs)
+        self.reward_scale: float = options["reward_scale"]
+        self.advantage_normalization: str = options["advantage_normalization"]
+        self.recompute_advantages: bool = options["recompute_advantages"]
+        self.value_loss: str = options["value_loss"]
+        self.minibatch_sampling: str = options["minibatch_sampling"]
+
+    def _uses_sb3_train(self) -> bool:
+        return all(getattr(self, name, default) == default for name, default in TRAINING_OPTION_DEFAULTS.items())
+
+    def train(self) -> None:
+        """The PPO update: SB3's own with default options, else the one below with the options applied."""
+        if self._uses_sb3_train():
+            super().train()  # type: ignore[misc]
+            return
+        self._train_with_options()
+
+    # ----------------------------------------------------------------------------------------------------------------
+    def _recompute_advantages(self) -> None:
+        """GAE with the current critic, on the flattened buffer (env-major, as ``swap_and_flatten`` leaves it)."""
+        buffer = self.rollout_buffer
+        n_steps, n_envs = buffer.buffer_size, buffer.n_envs
+        with th.no_grad():
+            values = np.concatenate(
+                [
+                    self.policy.predict_values(self._observation_batch(buffer, chunk)).cpu().numpy().ravel()
+                    for chunk in np.array_split(np.arange(n_steps * n_envs), max(1, (n_steps * n_envs) // 4096))
+                ]
+            )
+            last_obs, _ = self.policy.obs_to_tensor(self._last_obs)
+            last_values = self.policy.predict_values(last_obs).cpu().numpy().ravel()
+        values_2d = values.reshape(n_envs, n_steps).T.astype(np.float32)
+        advantages, returns = generalized_advantages(
+            buffer.rewards, values_2d, buffer.episode_starts, last_values, self._last_episode_starts,
+            self.gamma, self.gae_lambda,
+        )  # fmt: skip
+        buffer.values = values_2d.T.reshape(-1, 1)
+        buffer.advantages = advantages.T.reshape(-1, 1)
+        buffer.returns = returns.T.reshape(-1, 1)
+
+    @staticmethod
+    def _observation_batch(buffer: Any, indices: np.ndarray) -> Any:
+        if isinstance(buffer.observations, dict):
+            return {key: buffer.to_torch(obs[indices]) for key, obs in buffer.observations.items()}
+        return buffer.to_torch(buffer.observations[indices])
+
+    def _minibatches(self) -> Iterator[Any]:
+        buffer = self.rollout_buffer
+        if self.minibatch_sampling == "permutation":
+            yield from buffer.get(self.batch_size)
+            return
+        # With replacement: as many minibatches as a permutation would give, each drawn uniformly from the
+        # transitions the buffer samples from (CVaR-PPO's selection, if any).
+        n_transitions = buffer.buffer_size * buffer.n_envs
+        pool = buffer.selected_indices() if hasattr(buffer, "selected_indices") else np.arange(n_transitions)
+        if len(pool) == 0:
+            return
+        for _ in range(max(1, len(pool) // self.batch_size)):
+            yield buffer._get_samples(pool[np.random.randint(0, len(pool), size=min(self.batch_size, len(pool)))])
+
+    def _train_with_options(self) -> None:
+        """The clipped-surrogate PPO update (Schulman et al., 2017, Equations 7 and 9), with the options applied."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)  # type: ignore[attr-defined]
+        clip_range = self.clip_range(self._current_progress_remaining)
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
+        buffer = self.rollout_buffer
+        flatten_rollout(buffer)
+        per_minibatch_norm = self.advantage_normalization == "minibatch" and self.normalize_advantage
+        pg_losses, value_losses, entropy_losses, clip_fractions, approx_kl_divs = [], [], [], [], []
+        loss = th.zeros(())
+        continue_training = True
+        for epoch in range(self.n_epochs):
+            if self.recompute_advantages and epoch > 0:
+                self._recompute_advantages()
+            if self.advantage_normalization == "rollout" and (epoch == 0 or self.recompute_advantages):
+                # Over every transition of the rollout, before CVaR-PPO's selection (the reference code's order).
+                buffer.advantages = (buffer.advantages - buffer.advantages.mean()) / (buffer.advantages.std() + 1e-8)
+            approx_kl_divs = []
+            for data in self._minibatches():
+                actions = data.actions
+                if isinstance(self.action_space, spaces.Discrete):
+                    actions = actions.long().flatten()
+                masks = getattr(data, "action_masks", None)
+                if masks is not None:
+                    values, log_prob, entropy = self.policy.evaluate_actions(data.observations, actions, action_masks=masks)
+                else:
+                    values, log_prob, entropy = self.policy.evaluate_actions(data.observations, actions)
+                values = values.flatten()
+                advantages = data.advantages
+                if per_minibatch_norm and len(advantages) > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                ratio = th.exp(log_prob - data.old_log_prob)
+                policy_loss = -th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)).mean()
+                if clip_range_vf is None:
+                    values_pred = values
+                else:
+                    values_pred = data.old_values + th.clamp(values - data.old_values, -clip_range_vf, clip_range_vf)
+                if self.value_loss == "huber":
+                    value_loss = F.smooth_l1_loss(values_pred, data.returns, beta=1.0)
+                else:
+                    value_loss = F.mse_loss(data.returns, values_pred)
+                entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                pg_losses.append(policy_loss.item())
+                value_losses.append(value_loss.item())
+                entropy_losses.append(entropy_loss.item())
+                clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
+                with th.no_grad():
+                    log_ratio = log_prob - data.old_log_prob
+                    approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio).cpu().numpy()
+                    approx_kl_divs.append(approx_kl_div)
+                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                    break
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+            self._n_updates += 1
+            if not continue_training:
+                break
+        losses = (pg_losses, value_losses, entropy_losses, clip_fractions, approx_kl_divs)
+        self._log_training(*losses, loss, clip_range, clip_range_vf)
+
+    def _log_training(
+        self,
+        pg_losses: list[float],
+        value_losses: list[float],
+        entropy_losses: list[float],
+        clip_fractions: list[float],
+        approx_kl_divs: list[Any],
+        loss: th.Tensor,
+        clip_range: float,
+        clip_range_vf: float | None,
+    ) -> None:
+        buffer = self.rollout_buffer
+        record = self.logger.record
+        record("train/entropy_loss", np.mean(entropy_losses) if entropy_losses else math.nan)
+        record("train/policy_gradient_loss", np.mean(pg_losses) if pg_losses else math.nan)
+        record("train/value_loss", np.mean(value_losses) if value_losses else math.nan)
+        record("train/approx_kl", np.mean(approx_kl_divs) if approx_kl_divs else math.nan)
+        record("train/clip_fraction", np.mean(clip_fractions) if clip_fractions else math.nan)
+        record("train/loss", loss.item())
+        record("train/explained_variance", explained_variance(buffer.values.flatten(), buffer.returns.flatten()))
+        if hasattr(self.policy, "log_std"):
+            record("train/std", th.exp(self.policy.log_std).mean().item())
+        record("train/n_updates", self._n_updates, exclude="tensorboard")
+        record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            record("train/clip_range_vf", clip_range_vf)

@@ -1,0 +1,173 @@
+"""The training options of sb3_cvar.common.training: each does what it says, and the defaults are SB3's PPO."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from scripted_envs import ScriptedRewardEnv
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_cvar import CappedPPO, CVaRPPO, MaskableCappedPPO, MaskableCVaRPPO
+from sb3_cvar.common.training import generalized_advantages
+
+TINY = {"policy_kwargs": {"net_arch": [16]}, "device": "cpu", "seed": 0, "n_steps": 64, "batch_size": 32, "n_epochs": 3}
+SCRIPTS = [[[1.0, 2.0, -4.0], [3.0, 3.0, 3.0, 3.0], [-1.0]], [[-2.0, 5.0], [0.5] * 5]]
+
+
+def scripted_env() -> DummyVecEnv:
+    return DummyVecEnv([lambda script=script: ScriptedRewardEnv(script) for script in SCRIPTS])
+
+
+def parameters(model: object) -> list[th.Tensor]:
+    return [p.detach().clone() for p in model.policy.parameters()]  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("cls", [CappedPPO, CVaRPPO])
+def test_own_update_with_default_options_equals_sb3_update(cls: type, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The update written in sb3_cvar.common.training, forced on with SB3's settings, must train exactly as SB3's.
+    sb3 = cls("MlpPolicy", make_vec_env("CappedGuardedMazeDiscrete-v0", n_envs=2, seed=0), **TINY).learn(256)
+    own = cls("MlpPolicy", make_vec_env("CappedGuardedMazeDiscrete-v0", n_envs=2, seed=0), **TINY)
+    monkeypatch.setattr(own, "_uses_sb3_train", lambda: False)
+    calls = []
+    original = own._train_with_options
+    monkeypatch.setattr(own, "_train_with_options", lambda: (calls.append(1), original())[1])
+    own.learn(256)
+    assert len(calls) == 2  # 256 steps = two rollouts of 2 x 64
+    for mine, theirs in zip(parameters(own), parameters(sb3), strict=True):
+        assert th.equal(mine, theirs)
+
+
+def test_masked_own_update_with_default_options_equals_sb3_contrib_update(monkeypatch: pytest.MonkeyPatch) -> None:
+    kwargs = {**TINY, "min_cap": -256.0}
+    contrib = MaskableCappedPPO("MlpPolicy", make_vec_env("CappedAutonomousVehicle-v0", n_envs=2, seed=0), **kwargs)
+    contrib.learn(256)
+    own = MaskableCappedPPO("MlpPolicy", make_vec_env("CappedAutonomousVehicle-v0", n_envs=2, seed=0), **kwargs)
+    monkeypatch.setattr(own, "_uses_sb3_train", lambda: False)
+    own.learn(256)
+    for mine, theirs in zip(parameters(own), parameters(contrib), strict=True):
+        assert th.equal(mine, theirs)
+
+
+def test_generalized_advantages_match_sb3_rollout_buffer() -> None:
+    rng = np.random.default_rng(0)
+    n_steps, n_envs = 7, 3
+    buffer = RolloutBuffer(n_steps, ScriptedRewardEnv([[1.0]]).observation_space, ScriptedRewardEnv([[1.0]]).action_space,
+                           gamma=0.9, gae_lambda=0.8, n_envs=n_envs)  # fmt: skip
+    rewards = rng.normal(size=(n_steps, n_envs)).astype(np.float32)
+    values = rng.normal(size=(n_steps, n_envs)).astype(np.float32)
+    starts = rng.random((n_steps, n_envs)) < 0.3
+    last_values, dones = rng.normal(size=n_envs).astype(np.float32), np.array([True, False, False])
+    buffer.rewards, buffer.values, buffer.episode_starts = rewards.copy(), values.copy(), starts.astype(np.float32)
+    buffer.compute_returns_and_advantage(th.as_tensor(last_values), dones)
+    advantages, returns = generalized_advantages(rewards, values, starts, last_values, dones, 0.9, 0.8)
+    np.testing.assert_allclose(advantages, buffer.advantages, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(returns, buffer.returns, rtol=1e-5, atol=1e-6)
+
+
+def test_reward_scale_scales_learning_rewards_only() -> None:
+    raw = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, cap_eta=0.5, **TINY)
+    scaled = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, cap_eta=0.5, reward_scale=0.25, **TINY)
+    raw.learn(64)
+    scaled.learn(64)
+    # The first rollout is collected by identical policies: the same adjusted rewards, times the scale.
+    np.testing.assert_allclose(scaled.rollout_buffer.rewards, 0.25 * raw.rollout_buffer.rewards, rtol=1e-6)
+    assert scaled.cap == raw.cap and scaled.last_var == raw.last_var  # raw return units
+    assert [ep["r"] for ep in scaled.ep_info_buffer] == [ep["r"] for ep in raw.ep_info_buffer]  # the Monitor's
+    assert scaled.logger.name_to_value["rollout/cvar"] == raw.logger.name_to_value["rollout/cvar"]
+
+
+def test_reward_scale_applies_to_cvar_ppo_too() -> None:
+    raw = CVaRPPO("MlpPolicy", scripted_env(), **TINY).learn(64)
+    scaled = CVaRPPO("MlpPolicy", scripted_env(), reward_scale=1 / 256, **TINY).learn(64)
+    np.testing.assert_allclose(scaled.rollout_buffer.rewards, raw.rollout_buffer.rewards / 256, rtol=1e-6)
+
+
+def test_rollout_normalization_standardises_over_the_whole_rollout() -> None:
+    model = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, advantage_normalization="rollout", **TINY).learn(64)
+    advantages = model.rollout_buffer.advantages
+    assert advantages.size == 128
+    assert abs(advantages.mean()) < 1e-5
+    assert abs(advantages.std() - 1.0) < 1e-4
+
+
+def test_recompute_uses_the_current_critic() -> None:
+    model = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, recompute_advantages=True, **TINY).learn(64)
+    buffer = model.rollout_buffer
+    stored = buffer.values.copy()
+    model._recompute_advantages()  # with the critic after the update
+    with th.no_grad():
+        fresh = model.policy.predict_values(buffer.to_torch(buffer.observations)).numpy()
+    np.testing.assert_allclose(buffer.values, fresh, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(stored, fresh)  # the critic moved in the last epoch
+    np.testing.assert_allclose(buffer.returns, buffer.advantages + buffer.values, rtol=1e-5, atol=1e-5)
+
+
+def test_recompute_before_any_update_reproduces_collection_advantages() -> None:
+    model = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, **TINY)
+    model.learn(64)  # collect and train once; then collect again without training
+    model._setup_learn(64, None, reset_num_timesteps=False)
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Noop(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+    callback = Noop()
+    callback.init_callback(model)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    collected = model.rollout_buffer.swap_and_flatten(model.rollout_buffer.advantages.copy())
+    from sb3_cvar.common.buffers import flatten_rollout
+
+    flatten_rollout(model.rollout_buffer)
+    model._recompute_advantages()
+    np.testing.assert_allclose(model.rollout_buffer.advantages, collected, rtol=1e-4, atol=1e-5)
+
+
+def test_replacement_sampling_draws_from_the_selected_transitions_only() -> None:
+    model = CVaRPPO("MlpPolicy", scripted_env(), minibatch_sampling="replacement", cvar_alpha=0.5, **TINY).learn(64)
+    buffer = model.rollout_buffer
+    selected = set(buffer.selected_indices().tolist())
+    batches = list(model._minibatches())
+    assert len(batches) == max(1, len(selected) // model.batch_size)
+    flat_obs = buffer.observations
+    for batch in batches:
+        for row in batch.observations.numpy():
+            matches = np.flatnonzero((flat_obs == row).all(axis=1))
+            assert selected & set(matches.tolist())
+
+
+def test_huber_value_loss_is_logged_smaller_than_mse_on_large_errors() -> None:
+    # Raw returns of this script reach 12, so the critic's first errors are far beyond δ = 1: Huber < MSE / 2.
+    mse = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, cap_eta=1.0, initial_cap=20.0, **TINY).learn(64)
+    huber = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, cap_eta=1.0, initial_cap=20.0, value_loss="huber",
+                      **TINY).learn(64)  # fmt: skip
+    assert huber.logger.name_to_value["train/value_loss"] < mse.logger.name_to_value["train/value_loss"] / 2
+
+
+def test_options_survive_save_and_load(tmp_path: object) -> None:
+    options = {"reward_scale": 0.5, "advantage_normalization": "none", "recompute_advantages": True,
+               "value_loss": "huber", "minibatch_sampling": "replacement"}  # fmt: skip
+    model = MaskableCVaRPPO("MlpPolicy", make_vec_env("CappedAutonomousVehicle-v0", n_envs=1, seed=0), **TINY, **options)
+    model.save(tmp_path / "m.zip")  # type: ignore[operator]
+    loaded = MaskableCVaRPPO.load(tmp_path / "m.zip")  # type: ignore[operator]
+    assert {name: getattr(loaded, name) for name in options} == options
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"reward_scale": 0.0}, "reward_scale must be a positive finite number"),
+        ({"reward_scale": float("inf")}, "reward_scale must be a positive finite number"),
+        ({"reward_scale": "big"}, "reward_scale must be a positive finite number"),
+        ({"advantage_normalization": "batch"}, "advantage_normalization must be one of"),
+        ({"recompute_advantages": "yes"}, "recompute_advantages must be True or False"),
+        ({"value_loss": "l1"}, "value_loss must be one of"),
+        ({"minibatch_sampling": "bootstrap"}, "minibatch_sampling must be one of"),
+    ],
+)
+def test_bad_training_options_are_refused_at_construction(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        CappedPPO("MlpPolicy", scripted_env(), **TINY, **kwargs)
