@@ -22,7 +22,7 @@ from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardA
 from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
 from sb3_cvar.common.training import TrainingOptionsMixin
-from sb3_cvar.common.validation import check_no_reward_normalization
+from sb3_cvar.common.validation import check_raw_rewards
 
 __all__ = ["CappedPPO", "ReturnCappingMixin"]
 
@@ -62,7 +62,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
-        check_no_reward_normalization(self._vec_normalize_env, type(self).__name__)
+        check_raw_rewards(self.env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
         self.cap_eta = cap_eta
         #: ``C^M``: a number, or ``"random"`` / ``"conservative"`` until estimated at the start of ``learn()``.

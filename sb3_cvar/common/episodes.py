@@ -16,11 +16,12 @@ from typing import Any, TypeVar
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from sb3_cvar.common.risk import cvar, var
+from sb3_cvar.common.validation import check_raw_rewards
 
 __all__ = [
     "EpisodeRecorderVecEnv",
@@ -215,6 +216,18 @@ class EpisodeReturnMixin:
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_recorder_venv"]  # type: ignore[misc]
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """
+        SB3's ``set_env``, with the constructor's reward checks: a ``VecNormalize`` with ``norm_reward=True`` is
+        refused, Gymnasium reward wrappers are warned about (see :func:`~sb3_cvar.common.validation.check_raw_rewards`).
+
+        :param env: The new training env.
+        :param force_reset: Reset the env before training (SB3's default).
+        :raises ValueError: If the env normalises rewards.
+        """
+        check_raw_rewards(env, type(self).__name__)
+        super().set_env(env, force_reset)  # type: ignore[misc]
 
     def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True, *args, **kwargs):
         # SB3 resets the env exactly when this holds (base_class.py, _setup_learn); episodes restart with it.

@@ -23,7 +23,7 @@ from sb3_cvar.common.buffers import (
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
-from sb3_cvar.common.validation import check_no_reward_normalization
+from sb3_cvar.common.validation import check_raw_rewards
 
 __all__ = [
     "CVaRPG",
@@ -299,7 +299,7 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
             _init_setup_model=False,
             supported_action_spaces=(spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary),
         )
-        check_no_reward_normalization(self._vec_normalize_env, type(self).__name__)
+        check_raw_rewards(self.env, type(self).__name__)
         self.batch_size = batch_size
         self.n_epochs = n_epochs
         self.cvar_alpha = cvar_alpha

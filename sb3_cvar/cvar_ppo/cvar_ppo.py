@@ -20,7 +20,7 @@ from sb3_cvar.common.buffers import (
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.common.training import TrainingOptionsMixin
-from sb3_cvar.common.validation import check_no_reward_normalization
+from sb3_cvar.common.validation import check_raw_rewards
 
 __all__ = ["CVaRPPO", "CVaRPPOMixin", "worst_episode_mask"]
 
@@ -73,7 +73,7 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         check_buffer_class(ppo_kwargs.get("rollout_buffer_class"), self.selection_buffer_classes)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
-        check_no_reward_normalization(self._vec_normalize_env, type(self).__name__)
+        check_raw_rewards(self.env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
         self._init_episode_returns()
         if _init_setup_model:

@@ -1,0 +1,117 @@
+"""Misuse and faults that used to fail silently, hang or crash deep inside SB3 (issue 10): each is now a clear
+error or warning at the point of misuse."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.wrappers import ClipReward, NormalizeReward, TransformReward
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_cvar import (
+    CappedPPO,
+    CVaRPG,
+    CVaRPPO,
+    MaskableCappedPPO,
+    MaskableCVaRPG,
+    MaskableCVaRPPO,
+    MixCVaRPG,
+)
+
+AV = "CappedAutonomousVehicle-v0"
+
+
+def av_venv(n_envs: int = 2, **kwargs: Any) -> Any:
+    return make_vec_env(AV, n_envs=n_envs, seed=0, **kwargs)
+
+
+class Endless(gym.Env):
+    """Reward ``1 + a``; never terminates nor truncates."""
+
+    observation_space = gym.spaces.Box(-1, 1, (2,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        return np.zeros(2, np.float32), 1.0 + float(action), False, False, {}
+
+
+@pytest.fixture(scope="module")
+def ppo_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("zips") / "ppo.zip"
+    PPO("MlpPolicy", av_venv(), n_steps=16, batch_size=16, seed=0).save(path)
+    return path
+
+
+def make_algo(name: str, env: Any, ppo_zip: Path) -> Any:
+    small = {"n_steps": 16, "batch_size": 16, "seed": 0}
+    if name == "CappedPPO":
+        return CappedPPO("MlpPolicy", env, min_cap=-256.0, **small)
+    if name == "MaskableCappedPPO":
+        return MaskableCappedPPO("MlpPolicy", env, min_cap=-256.0, **small)
+    if name == "MixCVaRPG":
+        return MixCVaRPG("MlpPolicy", env, risk_neutral_model=str(ppo_zip), **small)
+    classes = {"CVaRPPO": CVaRPPO, "MaskableCVaRPPO": MaskableCVaRPPO, "CVaRPG": CVaRPG, "MaskableCVaRPG": MaskableCVaRPG}
+    return classes[name]("MlpPolicy", env, **small)
+
+
+ALGOS = ["CappedPPO", "MaskableCappedPPO", "CVaRPPO", "MaskableCVaRPPO", "CVaRPG", "MaskableCVaRPG", "MixCVaRPG"]
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# 1. norm_reward refusal on every path that installs an env; Gymnasium reward wrappers warned about
+# ------------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_set_env_refuses_norm_reward(name: str, ppo_zip: Path) -> None:
+    model = make_algo(name, av_venv(), ppo_zip)
+    before = model.env
+    with pytest.raises(ValueError, match="norm_reward=True"):
+        model.set_env(VecNormalize(av_venv()))  # norm_reward=True by default
+    assert model.env is before and model._vec_normalize_env is None  # the refused env was not installed
+    model.set_env(VecNormalize(av_venv(), norm_reward=False))  # raw rewards are fine
+    assert model._vec_normalize_env is not None
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_load_refuses_norm_reward(name: str, ppo_zip: Path, tmp_path: Path) -> None:
+    model = make_algo(name, av_venv(), ppo_zip)
+    model.save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="norm_reward=True"):
+        type(model).load(tmp_path / "model.zip", env=VecNormalize(av_venv()))
+
+
+@pytest.mark.parametrize(
+    "wrapper",
+    [NormalizeReward, lambda env: TransformReward(env, lambda r: 2 * r), lambda env: ClipReward(env, -1.0, 1.0)],
+    ids=["NormalizeReward", "TransformReward", "ClipReward"],
+)
+def test_gymnasium_reward_wrappers_warn(wrapper: Any, ppo_zip: Path) -> None:
+    name = wrapper.__name__ if isinstance(wrapper, type) else None
+    with pytest.warns(UserWarning, match="env's own") as record:
+        CappedPPO("MlpPolicy", av_venv(wrapper_class=wrapper), min_cap=-256.0, n_steps=16, batch_size=16)
+    if name is not None:
+        assert name in str(record[0].message)
+    model = CVaRPPO("MlpPolicy", av_venv(), n_steps=16, batch_size=16)
+    with pytest.warns(UserWarning, match="reward_scale"):
+        model.set_env(av_venv(wrapper_class=wrapper))
+    with pytest.warns(UserWarning, match="env's own"):
+        CVaRPG("MlpPolicy", wrapper(gym.make(AV)), n_steps=16, batch_size=16)
+
+
+def test_unwrapped_env_does_not_warn() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model = CappedPPO("MlpPolicy", av_venv(), min_cap=-256.0, n_steps=16, batch_size=16)
+        model.set_env(DummyVecEnv([lambda: gym.make(AV)] * 2))
