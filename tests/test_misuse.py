@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.wrappers import ClipReward, NormalizeReward, TransformReward
+from scripted_envs import ScriptedRewardEnv
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -115,3 +116,32 @@ def test_unwrapped_env_does_not_warn() -> None:
         warnings.simplefilter("error")
         model = CappedPPO("MlpPolicy", av_venv(), min_cap=-256.0, n_steps=16, batch_size=16)
         model.set_env(DummyVecEnv([lambda: gym.make(AV)] * 2))
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# 2. CappedPPO says when no episode ends in a rollout, and when VaR rests on fewer than 1/alpha episodes
+# ------------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("algo_class", [CappedPPO, MaskableCappedPPO])
+def test_capped_ppo_warns_when_no_episode_ends(algo_class: type) -> None:
+    env = Endless()
+    if algo_class is MaskableCappedPPO:
+        env.action_masks = lambda: np.ones(2, dtype=bool)  # type: ignore[attr-defined]
+    model = algo_class("MlpPolicy", env, n_steps=16, batch_size=16, seed=0)
+    with pytest.warns(RuntimeWarning, match="no episode finished in this rollout.*TimeLimit"):
+        model.learn(32)
+    assert model.cap == 0.0 and np.isnan(model.last_var)
+
+
+def test_capped_ppo_warns_when_var_rests_on_few_episodes() -> None:
+    # 8 steps of 4-step episodes: 2 per rollout, fewer than 1 / 0.2 = 5.
+    model = CappedPPO("MlpPolicy", ScriptedRewardEnv([[1, 1, 1, 1]]), cvar_alpha=0.2, n_steps=8, batch_size=8)
+    with pytest.warns(RuntimeWarning, match=r"rests on 2 finished episode\(s\), fewer than 1/cvar_alpha = 5"):
+        model.learn(8)
+    # 16 one-step episodes per rollout: enough, no warning.
+    model = CappedPPO("MlpPolicy", ScriptedRewardEnv([[1.0], [2.0]]), cvar_alpha=0.2, n_steps=16, batch_size=16)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.learn(32)
+    assert model.last_var == 1.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 import io
 import pathlib
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -180,10 +181,29 @@ class ReturnCappingMixin(EpisodeReturnMixin):
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
         self.logger.record("rollout/cap", self.cap)
         returns = episodes.finished_returns
-        if len(returns) > 0:
-            assert isinstance(self.min_cap, float), "an estimated min_cap is resolved in _setup_learn"
-            self.last_var = var(returns, self.cvar_alpha)
-            self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap)
+        name = type(self).__name__
+        if len(returns) == 0:
+            longest = int(episodes.lengths.max()) if episodes.lengths.size else 0
+            warnings.warn(
+                f"{name}: no episode finished in this rollout (the longest running episode has {longest} steps), so "
+                f"the cap stays at {self.cap:.4g} and the adjusted rewards of unfinished episodes only reflect the cap "
+                "(all 0 once every running return is above it); increase n_steps, or give the env a time limit "
+                "(gymnasium.wrappers.TimeLimit), so that rollouts contain complete episodes",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return
+        if len(returns) * self.cvar_alpha < 1.0:
+            warnings.warn(
+                f"{name}: the VaR_{self.cvar_alpha:g} estimate of this rollout rests on {len(returns)} finished "
+                f"episode(s), fewer than 1/cvar_alpha = {1.0 / self.cvar_alpha:.4g}, so it is the worst return of the "
+                "rollout and the cap update is noisy; increase n_steps or the number of envs",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        assert isinstance(self.min_cap, float), "an estimated min_cap is resolved in _setup_learn"
+        self.last_var = var(returns, self.cvar_alpha)
+        self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap)
 
 
 class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
@@ -199,7 +219,8 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
     running undiscounted, uncapped return (``R_{-1} = 0``), *before* SB3's timeout bootstrap and GAE; PPO then
     discounts the adjusted rewards as usual. After each rollout, ``C <- max(C + η (VaR̂_α - C), C^M)`` with
     ``VaR̂_α`` the empirical VaR of the uncapped returns of the episodes that ended in the rollout (``C`` is kept
-    when none ended).
+    when none ended, with a ``RuntimeWarning``; another warns when fewer than ``1/α`` ended, as ``VaR̂_α`` is then
+    the rollout's worst return).
 
     Logged every rollout: ``rollout/cap`` (the cap applied to this rollout's rewards), ``rollout/var`` and
     ``rollout/cvar`` (of this rollout's finished episodes, uncapped), ``rollout/n_episodes``. Monitor and
