@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_cvar.callbacks import evaluate_returns
+from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import cvar
 
 __all__ = ["PolicyAdapter", "estimate_min_cap"]
@@ -22,7 +22,7 @@ __all__ = ["PolicyAdapter", "estimate_min_cap"]
 
 class PolicyAdapter:
     """
-    Give a plain policy SB3's ``predict`` interface, for :func:`~sb3_cvar.callbacks.evaluate_returns`.
+    Give a plain policy SB3's ``predict`` interface, for :func:`~sb3_cvar.common.evaluation.evaluate_returns`.
 
     :param policy: ``None`` for uniformly random actions from ``action_space``; an object with SB3's ``predict``; or a
         function of the batched observation returning one action per env copy (a single action is broadcast).

@@ -1,0 +1,65 @@
+"""Evaluation of a policy on a vectorised env: the raw returns and lengths of whole episodes.
+
+Shared by :class:`sb3_cvar.callbacks.CVaREvalCallback` and the minimum-cap estimate (:mod:`sb3_cvar.common.min_cap`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
+
+__all__ = ["evaluate_returns"]
+
+
+def evaluate_returns(model: Any, env: VecEnv, n_episodes: int, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Run ``n_episodes`` whole episodes of ``model``'s policy on a vectorised env and return their raw returns.
+
+    Rewards are summed here from the VecEnv's own step rewards (no Monitor needed; with a ``VecNormalize`` the
+    original rewards are used). Each env copy runs a fixed share of the episodes, so that short episodes are not
+    over-represented (the same split as SB3's ``evaluate_policy``). The env is reset first.
+
+    :param model: An SB3 model (anything with ``predict(obs, state, episode_start, deterministic)``). A model with
+        sb3-contrib's masked policy, on an env with ``action_masks()``, is given the env's masks at every step.
+    :param env: The vectorised evaluation env.
+    :param n_episodes: Number of episodes (positive).
+    :param deterministic: Use the deterministic (mode) action instead of sampling from the policy.
+    :return: The episode returns and lengths, each of shape ``(n_episodes,)``, in order of completion.
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be positive, got {n_episodes!r}")
+    n_envs = env.num_envs
+    targets = np.array([(n_episodes + i) // n_envs for i in range(n_envs)], dtype=np.int64)
+    counts = np.zeros(n_envs, dtype=np.int64)
+    running = np.zeros(n_envs, dtype=np.float64)
+    lengths = np.zeros(n_envs, dtype=np.int64)
+    returns: list[float] = []
+    episode_lengths: list[int] = []
+    normalizer = unwrap_vec_normalize(env)
+    masked = isinstance(getattr(model, "policy", None), MaskableActorCriticPolicy) and is_masking_supported(env)
+    observations = env.reset()
+    states = None
+    episode_starts = np.ones(n_envs, dtype=bool)
+    while (counts < targets).any():
+        # A masked policy (MaskableCappedPPO, ...) acts as in training: only the moves the env allows.
+        masks = {"action_masks": get_action_masks(env)} if masked else {}
+        actions, states = model.predict(
+            observations, state=states, episode_start=episode_starts, deterministic=deterministic, **masks
+        )
+        observations, rewards, dones, _ = env.step(actions)
+        if normalizer is not None:
+            rewards = normalizer.get_original_reward()
+        running += rewards
+        lengths += 1
+        for i in np.flatnonzero(dones):
+            if counts[i] < targets[i]:
+                returns.append(float(running[i]))
+                episode_lengths.append(int(lengths[i]))
+                counts[i] += 1
+            running[i], lengths[i] = 0.0, 0
+        episode_starts = dones
+    return np.array(returns, dtype=np.float64), np.array(episode_lengths, dtype=np.int64)
