@@ -5,7 +5,10 @@ hyperparameter file is ``rl_zoo3/hyperparams/{algo}.yml`` inside the installed z
 (installed at the root of site-packages by the build backend in ``_build/``) puts a six-line finder on
 ``sys.meta_path`` at interpreter start, without importing anything. The first time ``rl_zoo3`` is imported, that
 finder imports this module and calls :func:`find_zoo_spec`, which lets ``rl_zoo3`` load as usual and then runs
-``sb3_cvar.zoo.register_with_zoo()``.
+``sb3_cvar.zoo.register_with_zoo(when_imported)``.
+
+This module owns the handover: it imports ``sb3_cvar.zoo`` (lazily, once ``rl_zoo3`` is loaded) and gives it
+:func:`when_imported` for the deferred ``ExperimentManager`` patch; ``sb3_cvar.zoo`` never imports this module.
 
 Standard library only. Set ``SB3_CVAR_NO_ZOO_HOOK=1`` to switch the hook off.
 """
@@ -66,7 +69,7 @@ def _register_with_zoo(_module):
 
         warnings.warn(f"sb3-cvar could not register its algorithms with RL Zoo: {error!r}", stacklevel=2)
         return
-    register_with_zoo()
+    register_with_zoo(when_imported)
 
 
 def _switched_off():

@@ -1,7 +1,9 @@
 """RL Zoo integration: algorithm names, default hyperparameter files, and a clear refusal of ``-optimize``.
 
-:func:`register_with_zoo` runs automatically when ``rl_zoo3`` is imported (see ``sb3_cvar_zoo_hook``), so that
-``python -m rl_zoo3.train --algo capped_ppo --env CappedBetting-v0`` works with no extra flags. It follows the
+:func:`register_with_zoo` runs automatically when ``rl_zoo3`` is imported, so that
+``python -m rl_zoo3.train --algo capped_ppo --env CappedBetting-v0`` works with no extra flags. The import
+machinery that makes it run is ``sb3_cvar_zoo_hook``'s, which owns the handover and calls this module; this
+module does not import the hook (the import goes one way: hook -> ``sb3_cvar.zoo``). It follows the
 pattern the zoo documents for SBX (``docs/guide/sbx.md``: add entries to ``rl_zoo3.ALGOS`` in place), and makes
 the zoo read ``sb3_cvar/hyperparams/{algo}.yml`` when no ``--conf-file`` is given and that file has a row for the
 env (for ``ppo``: only for this package's envs; every other env keeps the zoo's own ``ppo.yml``).
@@ -10,8 +12,11 @@ env (for ``ppo``: only for this package's envs; every other env keeps the zoo's 
 from __future__ import annotations
 
 import functools
+import importlib
 import importlib.resources
 import inspect
+import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -24,7 +29,6 @@ from sb3_cvar.capped_ppo import CappedPPO, MaskableCappedPPO
 from sb3_cvar.cvar_pg import CVaRPG, MaskableCVaRPG
 from sb3_cvar.cvar_ppo import CVaRPPO, MaskableCVaRPPO
 from sb3_cvar.mix import MixCVaRPG
-from sb3_cvar_zoo_hook import when_imported
 
 __all__ = ["CONTRIB_ZOO_ALGOS", "HYPERPARAMS_DIR", "ZOO_ALGOS", "default_config", "register_with_zoo"]
 
@@ -99,16 +103,29 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     manager.__init__ = __init__
 
 
-def register_with_zoo() -> None:
+#: ``when_imported(name, callback)``: call ``callback(module)`` once module ``name`` is imported.
+WhenImported = Callable[[str, Callable[[ModuleType], None]], None]
+
+
+def _import_now(name: str, callback: Callable[[ModuleType], None]) -> None:
+    callback(sys.modules.get(name) or importlib.import_module(name))
+
+
+def register_with_zoo(when_imported: WhenImported | None = None) -> None:
     """
     Make RL Zoo know ``capped_ppo``, ``maskable_capped_ppo``, ``cvar_ppo``, ``maskable_cvar_ppo``, ``cvar_pg``,
     ``maskable_cvar_pg``, ``mix_cvar_pg`` (and sb3-contrib's ``ppo_mask`` if the zoo lacks it) and this package's
     hyperparameter files (idempotent).
 
-    Called automatically when ``rl_zoo3`` is imported; call it yourself only if the ``.pth`` hook is switched off.
+    Called automatically when ``rl_zoo3`` is imported (by ``sb3_cvar_zoo_hook``, which passes its own deferred
+    ``when_imported``); call it yourself only if the ``.pth`` hook is switched off.
+
+    :param when_imported: How to patch ``rl_zoo3.exp_manager.ExperimentManager`` (the hyperparameter files and
+        the ``-optimize`` refusal): a function ``(module_name, callback)`` that calls ``callback(module)`` once the
+        module is imported. ``None``: import ``rl_zoo3.exp_manager`` now and patch it.
     """
     from rl_zoo3.utils import ALGOS
 
     for name, algo_class in {**ZOO_ALGOS, **CONTRIB_ZOO_ALGOS}.items():
         ALGOS.setdefault(name, algo_class)
-    when_imported("rl_zoo3.exp_manager", _patch_experiment_manager)
+    (when_imported or _import_now)("rl_zoo3.exp_manager", _patch_experiment_manager)
