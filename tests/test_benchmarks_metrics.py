@@ -17,7 +17,14 @@ import sb3_cvar
 
 # benchmarks/ is a folder of the repository, not of the installed package (pyproject has no pytest pythonpath).
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from benchmarks import metrics, run_grid
+from benchmarks import figures, metrics, run_grid
+from benchmarks import summary as summaries
+
+
+def _fake_exact_optimum(monkeypatch: pytest.MonkeyPatch, fake: object) -> None:
+    """Replace the exact optimum where it is used: the summary rows and the figures' optimum line."""
+    for module in (summaries, figures):
+        monkeypatch.setattr(module, "exact_optimum", fake)
 
 
 def _write_monitor(path: Path, returns: list[float], lengths: list[int]) -> None:
@@ -111,7 +118,7 @@ def _fake_run(
 
 
 def test_collect_writes_the_summary_columns_from_finished_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha, env_kwargs=(): 1.0)
+    _fake_exact_optimum(monkeypatch, lambda env, alpha, env_kwargs=(): 1.0)
     for seed in (0, 1):
         _fake_run(tmp_path, "ppo", seed)
     _fake_run(tmp_path, "capped_ppo", 0, min_cap=0.0)
@@ -135,7 +142,7 @@ def test_collect_writes_the_summary_columns_from_finished_runs(tmp_path: Path, m
 
 
 def test_main_writes_results_and_a_generated_results_md(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha, env_kwargs=(): math.nan)
+    _fake_exact_optimum(monkeypatch, lambda env, alpha, env_kwargs=(): math.nan)
     runs, results, md = tmp_path / "runs", tmp_path / "results", tmp_path / "RESULTS.md"
     _fake_run(runs, "ppo", 0)
     assert metrics.main(["--runs-dir", str(runs), "--results-dir", str(results), "--results-md", str(md)]) == 0
@@ -243,7 +250,7 @@ def test_env_kwargs_variants_get_their_own_optimum_and_paper_code_comparison(tmp
         calls.append(env_kwargs)
         return 30.0 if env_kwargs else 1.0
 
-    monkeypatch.setattr(metrics, "exact_optimum", fake_optimum)
+    _fake_exact_optimum(monkeypatch, fake_optimum)
     _fake_run(tmp_path, "capped_ppo", 0, variant="win_prob_0.88", min_cap=0.0, env_kwargs={"win_prob": 0.88}, cpu_time_s=0.5)
     _fake_run(tmp_path, "capped_ppo", 1, min_cap=0.0)
     summary, _ = metrics.collect(tmp_path)
@@ -270,7 +277,7 @@ def test_env_kwargs_name_the_variant_and_reach_the_zoo_command(tmp_path: Path) -
 
 
 def test_results_md_can_be_rebuilt_from_the_committed_csvs_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(metrics, "exact_optimum", lambda env, alpha, env_kwargs=(): math.nan)
+    _fake_exact_optimum(monkeypatch, lambda env, alpha, env_kwargs=(): math.nan)
     runs, results = tmp_path / "runs", tmp_path / "results"
     for seed in (0, 1):
         _fake_run(runs, "ppo", seed)
