@@ -20,6 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, 
 
 from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import check_alpha, cvar, var
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitVecEnv, check_episode_step_limit
 
 __all__ = ["CVaREvalCallback", "evaluate_returns"]  # evaluate_returns: re-exported from sb3_cvar.common.evaluation
 
@@ -50,7 +51,7 @@ class CVaREvalCallback(BaseCallback):
     :param eval_env: The eval env: a ``VecEnv``, a ``gym.Env``, an env id, or ``None`` for the training env's id.
     :param eval_freq: Evaluate every this many env steps (``model.num_timesteps``, all env copies counted).
     :param n_eval_episodes: Episodes per evaluation.
-    :param alphas: CVaR/VaR levels, each in ``(0, 1]``.
+    :param alphas: CVaR/VaR levels, each in ``(0, 1]`` (a single number is one level).
     :param deterministic: Evaluate the deterministic (mode) policy; the default samples, as static CVaR is a
         property of the stochastic policy that was trained.
     :param n_eval_envs: Env copies when this callback builds the eval env (from an id or ``None``).
@@ -60,6 +61,10 @@ class CVaREvalCallback(BaseCallback):
     :param final_eval: Also evaluate when training ends (unless the last evaluation was at that very step).
     :param seed: Seed of the eval env (``None``: the model's seed plus 10_000 if it has one, else unseeded).
     :param verbose: 1 prints each evaluation's results.
+    :param episode_step_limit: An evaluation episode that runs this many steps without ending raises
+        :class:`~sb3_cvar.common.wrappers.EpisodeStepLimitError` (a ``RuntimeError``), instead of the evaluation
+        waiting forever on an env whose episodes never end: an integer ``>= 1`` (default 100_000), or ``None`` for
+        no limit.
     """
 
     def __init__(
@@ -67,7 +72,7 @@ class CVaREvalCallback(BaseCallback):
         eval_env: VecEnv | gym.Env | str | None = None,
         eval_freq: int = 10_000,
         n_eval_episodes: int = 100,
-        alphas: Sequence[float] = (0.05, 0.2, 1.0),
+        alphas: Sequence[float] | float = (0.05, 0.2, 1.0),
         deterministic: bool = False,
         n_eval_envs: int = 8,
         env_kwargs: dict[str, Any] | None = None,
@@ -75,6 +80,7 @@ class CVaREvalCallback(BaseCallback):
         final_eval: bool = True,
         seed: int | None = None,
         verbose: int = 1,
+        episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
     ) -> None:
         super().__init__(verbose=verbose)
         if int(eval_freq) != eval_freq or eval_freq < 1:
@@ -83,6 +89,8 @@ class CVaREvalCallback(BaseCallback):
             raise ValueError(f"n_eval_episodes must be a positive integer, got {n_eval_episodes!r}")
         if int(n_eval_envs) != n_eval_envs or n_eval_envs < 1:
             raise ValueError(f"n_eval_envs must be a positive integer, got {n_eval_envs!r}")
+        if isinstance(alphas, (int, float, np.integer, np.floating)) and not isinstance(alphas, bool):
+            alphas = (float(alphas),)
         if len(alphas) == 0:
             raise ValueError("alphas must name at least one CVaR level")
         self.alphas = tuple(check_alpha(alpha, "alphas") for alpha in alphas)
@@ -94,6 +102,7 @@ class CVaREvalCallback(BaseCallback):
         self.log_path = None if log_path is None else os.fspath(log_path)
         self.final_eval = final_eval
         self.seed = seed
+        self.episode_step_limit = check_episode_step_limit(episode_step_limit, "episode_step_limit")
         if isinstance(eval_env, gym.Env):
             eval_env = DummyVecEnv([lambda: eval_env])  # type: ignore[list-item, return-value]
         self.eval_env: VecEnv | str | None = eval_env
@@ -191,7 +200,13 @@ class CVaREvalCallback(BaseCallback):
         assert isinstance(self.eval_env, VecEnv), "the callback is not initialised (call init_callback(model) first)"
         if unwrap_vec_normalize(self.eval_env) is not None:
             sync_envs_normalization(self.training_env, self.eval_env)
-        returns, lengths = evaluate_returns(self.model, self.eval_env, self.n_eval_episodes, self.deterministic)
+        limited = EpisodeStepLimitVecEnv(
+            self.eval_env,
+            self.episode_step_limit,
+            f"CVaREvalCallback at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)",
+            "CVaREvalCallback's episode_step_limit",
+        )
+        returns, lengths = evaluate_returns(self.model, limited, self.n_eval_episodes, self.deterministic)
         values = {"eval/mean": float(np.mean(returns))}
         cvars = [cvar(returns, alpha) for alpha in self.alphas]
         vars_ = [var(returns, alpha) for alpha in self.alphas]

@@ -25,6 +25,8 @@ from sb3_cvar import (
     MaskableCVaRPPO,
     MixCVaRPG,
 )
+from sb3_cvar.callbacks import CVaREvalCallback
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitError
 
 AV = "CappedAutonomousVehicle-v0"
 
@@ -145,3 +147,63 @@ def test_capped_ppo_warns_when_var_rests_on_few_episodes() -> None:
         warnings.simplefilter("error")
         model.learn(32)
     assert model.last_var == 1.0
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# 3. min_cap estimation and CVaREvalCallback stop with a message on endless episodes
+# ------------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("algo_class", [CappedPPO, MaskableCappedPPO])
+def test_min_cap_estimate_stops_on_endless_episodes(algo_class: type) -> None:
+    env = Endless()
+    if algo_class is MaskableCappedPPO:
+        env.action_masks = lambda: np.ones(2, dtype=bool)  # type: ignore[attr-defined]
+    model = algo_class("MlpPolicy", env, min_cap="random", n_steps=16, batch_size=16, min_cap_episode_step_limit=500)
+    message = r"ran for 500 steps without ending.*TimeLimit.*min_cap_episode_step_limit"
+    with pytest.raises(EpisodeStepLimitError, match=message):
+        model.learn(32)
+
+
+def test_min_cap_estimate_default_step_limit() -> None:
+    model = CappedPPO("MlpPolicy", Endless(), min_cap="random", n_steps=16, batch_size=16)
+    assert model.min_cap_episode_step_limit == DEFAULT_EPISODE_STEP_LIMIT
+    with pytest.raises(RuntimeError, match=f"ran for {DEFAULT_EPISODE_STEP_LIMIT} steps"):
+        model.learn(32)  # the reproduction: this used to hang
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, "many", True])
+def test_episode_step_limits_are_validated(bad: Any) -> None:
+    with pytest.raises(ValueError, match="min_cap_episode_step_limit must be an integer >= 1 or None"):
+        CappedPPO("MlpPolicy", Endless(), min_cap="random", min_cap_episode_step_limit=bad)
+    with pytest.raises(ValueError, match="episode_step_limit must be an integer >= 1 or None"):
+        CVaREvalCallback(Endless(), episode_step_limit=bad)
+
+
+def test_min_cap_step_limit_none_and_load(tmp_path: Path) -> None:
+    env = gym.wrappers.TimeLimit(Endless(), 5)
+    model = CappedPPO("MlpPolicy", env, min_cap="random", min_cap_episodes=4, min_cap_episode_step_limit=None, n_steps=16)
+    model.learn(16)
+    assert 5.0 <= model.min_cap <= 10.0  # CVaR of 5-step returns of 1 + a, a in {0, 1}
+    model.save(tmp_path / "m.zip")
+    loaded = CappedPPO.load(tmp_path / "m.zip", min_cap="random", min_cap_episode_step_limit=3, env=Endless())
+    assert loaded.min_cap_episode_step_limit == 3
+    with pytest.raises(EpisodeStepLimitError, match="ran for 3 steps"):
+        loaded.learn(16)
+
+
+def test_cvar_eval_callback_stops_on_endless_episodes(tmp_path: Path) -> None:
+    model = CappedPPO("MlpPolicy", gym.wrappers.TimeLimit(Endless(), 4), n_steps=16, batch_size=16)
+    callback = CVaREvalCallback(Endless(), eval_freq=16, n_eval_episodes=2, log_path=tmp_path, episode_step_limit=200)
+    message = r"CVaREvalCallback at num_timesteps=16.*ran for 200 steps.*episode_step_limit"
+    with pytest.raises(EpisodeStepLimitError, match=message):
+        model.learn(32, callback=callback)
+
+
+def test_cvar_eval_callback_accepts_one_alpha(tmp_path: Path) -> None:
+    callback = CVaREvalCallback(gym.wrappers.TimeLimit(Endless(), 3), alphas=0.2, n_eval_episodes=5, log_path=tmp_path)
+    assert callback.alphas == (0.2,)
+    model = CappedPPO("MlpPolicy", gym.wrappers.TimeLimit(Endless(), 3), n_steps=16, batch_size=16)
+    model.learn(16, callback=callback)
+    assert len(callback.evaluations_cvar) == 1 and len(callback.evaluations_cvar[0]) == 1
+    assert np.load(tmp_path / "cvar_evaluations.npz")["alphas"].tolist() == [0.2]

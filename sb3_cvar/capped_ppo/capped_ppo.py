@@ -24,13 +24,14 @@ from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
 from sb3_cvar.common.training import TrainingOptionsMixin
 from sb3_cvar.common.validation import check_raw_rewards
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
 __all__ = ["CappedPPO", "ReturnCappingMixin"]
 
 SelfCappedPPO = TypeVar("SelfCappedPPO", bound="ReturnCappingMixin")
 
 # The risk arguments that load() validates and sets (with their constructor defaults for a model saved without them).
-_RISK_ARGUMENTS = ("cvar_alpha", "cap_eta", "min_cap", "initial_cap", "min_cap_episodes")
+_RISK_ARGUMENTS = ("cvar_alpha", "cap_eta", "min_cap", "initial_cap", "min_cap_episodes", "min_cap_episode_step_limit")
 
 
 class ReturnCappingMixin(EpisodeReturnMixin):
@@ -56,12 +57,14 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         initial_cap: float | None = None,
         min_cap_policy: Callable | BaseAlgorithm | None = None,
         min_cap_episodes: int = 1000,
+        min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
+        min_cap_episode_step_limit = check_episode_step_limit(min_cap_episode_step_limit, "min_cap_episode_step_limit")
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
         check_raw_rewards(self.env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
@@ -71,6 +74,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.initial_cap = initial_cap
         self.min_cap_policy = min_cap_policy
         self.min_cap_episodes = int(min_cap_episodes)
+        self.min_cap_episode_step_limit = min_cap_episode_step_limit
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = initial_cap if initial_cap is not None else (min_cap if isinstance(min_cap, float) else float("nan"))
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -92,7 +96,14 @@ class ReturnCappingMixin(EpisodeReturnMixin):
     def _estimate_min_cap(self) -> None:
         assert self.env is not None
         policy = None if self.min_cap == "random" else self.min_cap_policy
-        estimate, steps = estimate_min_cap(self.env, policy, self.cvar_alpha, self.min_cap_episodes)
+        estimate, steps = estimate_min_cap(
+            self.env,
+            policy,
+            self.cvar_alpha,
+            self.min_cap_episodes,
+            getattr(self, "min_cap_episode_step_limit", DEFAULT_EPISODE_STEP_LIMIT),
+            parameter=f"{type(self).__name__}'s min_cap_episode_step_limit",
+        )
         if self.verbose >= 1:
             print(
                 f"Estimated min_cap = {estimate:.4g}: CVaR_{self.cvar_alpha} of the {self.min_cap} policy over "
@@ -132,7 +143,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         :param print_system_info: As in SB3's ``load``.
         :param force_reset: As in SB3's ``load``.
         :param kwargs: Attributes to set on the loaded model: ``cvar_alpha``, ``cap_eta``, ``min_cap``,
-            ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes`` and any PPO attribute.
+            ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes``, ``min_cap_episode_step_limit`` and any PPO
+            attribute.
         :return: The model.
         """
         data, _, _ = load_from_zip_file(path, load_data=True, device="cpu", custom_objects=custom_objects)
@@ -149,6 +161,9 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             merged["initial_cap"] if not resume else None,
             kwargs.get("min_cap_policy"),
             merged["min_cap_episodes"],
+        )
+        merged["min_cap_episode_step_limit"] = check_episode_step_limit(
+            merged["min_cap_episode_step_limit"], "min_cap_episode_step_limit"
         )
         for key in _RISK_ARGUMENTS:
             kwargs.pop(key, None)
@@ -242,6 +257,10 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
     :param min_cap_policy: The policy for ``min_cap="conservative"``: an SB3 model or a function of the batched
         observation returning actions (one action is broadcast to every env copy).
     :param min_cap_episodes: Number of episodes for an estimated ``min_cap`` (positive integer).
+    :param min_cap_episode_step_limit: While estimating ``min_cap``, an episode that runs this many steps without
+        ending raises :class:`~sb3_cvar.common.wrappers.EpisodeStepLimitError` (a ``RuntimeError``) instead of
+        waiting forever on an env whose episodes never end: an integer ``>= 1`` (default 100_000), or ``None``
+        for no limit.
     :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
         ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
         ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.

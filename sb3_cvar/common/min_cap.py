@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import cvar
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitVecEnv
 
 __all__ = ["PolicyAdapter", "estimate_min_cap"]
 
@@ -45,7 +46,14 @@ class PolicyAdapter:
         return actions, None
 
 
-def estimate_min_cap(env: VecEnv, policy: Callable | Any | None, alpha: float, n_episodes: int) -> tuple[float, int]:
+def estimate_min_cap(
+    env: VecEnv,
+    policy: Callable | Any | None,
+    alpha: float,
+    n_episodes: int,
+    episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
+    parameter: str = "episode_step_limit",
+) -> tuple[float, int]:
     """
     Estimate ``CVaR_α`` of a policy from ``n_episodes`` episodes on ``env`` (which is reset first and left mid-episode).
 
@@ -53,7 +61,13 @@ def estimate_min_cap(env: VecEnv, policy: Callable | Any | None, alpha: float, n
     :param policy: See :class:`PolicyAdapter` (``None``: uniformly random).
     :param alpha: CVaR level.
     :param n_episodes: Number of episodes.
+    :param episode_step_limit: An episode that runs this many steps without ending raises
+        :class:`~sb3_cvar.common.wrappers.EpisodeStepLimitError` (instead of the estimate waiting forever on an env
+        whose episodes never end); ``None``: no limit.
+    :param parameter: The caller's name for ``episode_step_limit``, for the error message.
     :return: The estimate and the number of env steps it took (summed over env copies).
+    :raises EpisodeStepLimitError: If an episode reaches ``episode_step_limit`` steps.
     """
-    returns, lengths = evaluate_returns(PolicyAdapter(policy, env.action_space), env, n_episodes)
+    limited = EpisodeStepLimitVecEnv(env, episode_step_limit, f"min_cap estimate ({n_episodes} episodes)", parameter)
+    returns, lengths = evaluate_returns(PolicyAdapter(policy, env.action_space), limited, n_episodes)
     return cvar(returns, alpha), int(lengths.sum())

@@ -7,8 +7,17 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-__all__ = ["DEFAULT_RETURN_SCALE", "CumulativeReturnObservation"]
+__all__ = [
+    "DEFAULT_EPISODE_STEP_LIMIT",
+    "DEFAULT_RETURN_SCALE",
+    "CumulativeReturnObservation",
+    "EpisodeStepLimitError",
+    "EpisodeStepLimitVecEnv",
+    "check_episode_step_limit",
+]
 
 #: Scale applied to the running return before it is appended to the observation (the paper's reference code
 #: divides returns by 256).
@@ -70,3 +79,68 @@ class CumulativeReturnObservation(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.episode_return += float(reward)
         return self._augment(obs), reward, terminated, truncated, info
+
+
+#: Default length, in steps, beyond which an episode run to completion by this package (min_cap estimation,
+#: CVaREvalCallback) is taken to be endless.
+DEFAULT_EPISODE_STEP_LIMIT = 100_000
+
+
+class EpisodeStepLimitError(RuntimeError):
+    """An episode that had to be run to its end (min_cap estimation, an evaluation) ran past its step limit."""
+
+
+def check_episode_step_limit(value: Any, name: str) -> int | None:
+    """
+    Validate an episode step limit.
+
+    :param value: An integer ``>= 1`` or ``None`` (no limit).
+    :param name: Parameter name for the message.
+    :return: The limit.
+    :raises ValueError: If it is neither.
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1 or None (no limit), got {value!r}")
+    return int(value)
+
+
+class EpisodeStepLimitVecEnv(VecEnvWrapper):
+    """
+    Raise :class:`EpisodeStepLimitError` as soon as an episode of any env copy reaches ``limit`` steps without
+    ending, so that a loop that waits for whole episodes fails with a message instead of hanging on an env whose
+    episodes never end.
+
+    :param venv: The vectorised env.
+    :param limit: Maximum steps of one episode (``None``: no limit, the wrapper only passes steps on).
+    :param what: What is running episodes, for the message (e.g. ``"CappedPPO min_cap='random' estimate"``).
+    :param parameter: The parameter that sets ``limit``, for the message.
+    """
+
+    def __init__(self, venv: VecEnv, limit: int | None, what: str, parameter: str) -> None:
+        super().__init__(venv)
+        self.limit = limit
+        self.what = what
+        self.parameter = parameter
+        self.lengths = np.zeros(venv.num_envs, dtype=np.int64)
+        self.n_finished = 0
+
+    def reset(self) -> VecEnvObs:
+        self.lengths[:] = 0
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.lengths += 1
+        self.lengths[np.asarray(dones, dtype=bool)] = 0
+        self.n_finished += int(np.count_nonzero(dones))
+        if self.limit is not None and (self.lengths >= self.limit).any():
+            index = int(np.argmax(self.lengths))
+            raise EpisodeStepLimitError(
+                f"{self.what}: an episode of env copy {index} ran for {int(self.lengths[index])} steps without ending "
+                f"(after {self.n_finished} finished episodes); the env's episodes may never end. Give the env a time "
+                "limit (gymnasium.wrappers.TimeLimit, or gym.make(..., max_episode_steps=...)), or raise "
+                f"{self.parameter} (an integer >= 1, or None for no limit; it is {self.limit})"
+            )
+        return obs, rewards, dones, infos
