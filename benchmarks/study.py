@@ -69,6 +69,11 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "reference": ("(1)-(6) together: the reference code's training", (*_REFERENCE, _ORTHO_OFF)),
     "scale_rollout": ("(1) + (2)", ("reward_scale:0.00390625", "advantage_normalization:'rollout'")),
     "scale_lin_lr": ("(1) + linear learning-rate decay", ("reward_scale:0.00390625", "learning_rate:'lin_1e-3'")),
+    # Added after the first seed of the screen: every collapse came once the capped returns were all at the cap.
+    "std_floor": ("advantage std floored at 1 (raw units)", ("advantage_std_floor:1.0",)),
+    "rollout_floor": ("(2), std floored at 1", ("advantage_normalization:'rollout'", "advantage_std_floor:1.0")),
+    "reference_floor": ("(1)-(6), std floored at 1", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0")),
+    "scale_none": ("(1), no advantage standardisation", ("reward_scale:0.00390625", "advantage_normalization:'none'")),
 }
 
 #: Per env: (threshold a seed's last-10 batch CVaR must reach, what it means).

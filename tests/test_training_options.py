@@ -149,7 +149,7 @@ def test_huber_value_loss_is_logged_smaller_than_mse_on_large_errors() -> None:
 
 def test_options_survive_save_and_load(tmp_path: object) -> None:
     options = {"reward_scale": 0.5, "advantage_normalization": "none", "recompute_advantages": True,
-               "value_loss": "huber", "minibatch_sampling": "replacement"}  # fmt: skip
+               "advantage_std_floor": 2.0, "value_loss": "huber", "minibatch_sampling": "replacement"}  # fmt: skip
     model = MaskableCVaRPPO("MlpPolicy", make_vec_env("CappedAutonomousVehicle-v0", n_envs=1, seed=0), **TINY, **options)
     model.save(tmp_path / "m.zip")  # type: ignore[operator]
     loaded = MaskableCVaRPPO.load(tmp_path / "m.zip")  # type: ignore[operator]
@@ -163,6 +163,7 @@ def test_options_survive_save_and_load(tmp_path: object) -> None:
         ({"reward_scale": float("inf")}, "reward_scale must be a positive finite number"),
         ({"reward_scale": "big"}, "reward_scale must be a positive finite number"),
         ({"advantage_normalization": "batch"}, "advantage_normalization must be one of"),
+        ({"advantage_std_floor": -1.0}, "advantage_std_floor must be a non-negative finite number"),
         ({"recompute_advantages": "yes"}, "recompute_advantages must be True or False"),
         ({"value_loss": "l1"}, "value_loss must be one of"),
         ({"minibatch_sampling": "bootstrap"}, "minibatch_sampling must be one of"),
@@ -171,3 +172,22 @@ def test_options_survive_save_and_load(tmp_path: object) -> None:
 def test_bad_training_options_are_refused_at_construction(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         CappedPPO("MlpPolicy", scripted_env(), **TINY, **kwargs)
+
+
+def test_std_floor_keeps_pure_noise_advantages_small() -> None:
+    # Every episode of this script returns 10, so with the cap far below, every capped return is the cap: the
+    # advantages are only critic noise. Standardised, they reach unit size; with a floor they stay as small as they are.
+    script = [[[5.0, 5.0]]]
+    env = lambda: DummyVecEnv([lambda: ScriptedRewardEnv(script[0])])  # noqa: E731
+    kwargs = {**TINY, "min_cap": -5.0, "cap_eta": 0.01, "advantage_normalization": "rollout", "n_epochs": 1}
+    plain = CappedPPO("MlpPolicy", env(), **kwargs).learn(64)
+    floored = CappedPPO("MlpPolicy", env(), advantage_std_floor=1.0, **kwargs).learn(64)
+    assert abs(plain.rollout_buffer.advantages.std() - 1.0) < 1e-3
+    raw_std = floored.rollout_buffer.advantages.std()
+    assert 0 < raw_std < 0.2  # divided by the floor 1.0, not by their own tiny std
+
+
+def test_std_floor_is_in_raw_units() -> None:
+    model = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, reward_scale=0.5, advantage_std_floor=4.0, **TINY)
+    assert model._advantage_scale(th.tensor([0.0, 0.1])) == 2.0
+    assert model._advantage_scale(th.tensor([0.0, 10.0])) == pytest.approx(float(th.tensor([0.0, 10.0]).std()))

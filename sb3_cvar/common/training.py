@@ -10,6 +10,12 @@ difference is one option here, so that a study can switch them on one at a time:
 - ``advantage_normalization``: ``"minibatch"`` (SB3: follows ``normalize_advantage``, per minibatch), ``"rollout"``
   (standardised once over every transition of the rollout, before any CVaR-PPO selection, as TorchRL's
   ``GAE(average_gae=True)``), or ``"none"``.
+- ``advantage_std_floor`` (raw return units, default 0): standardised advantages are divided by
+  ``max(std, floor · reward_scale)`` instead of ``std + 1e-8``. Return Capping needs it: at its optimum every
+  capped return equals the cap, the advantages are only the critic's noise, and standardising rescales that noise
+  to unit size, so that the policy takes full-size random steps and can leave the optimum (seen on the discrete
+  Guarded Maze: runs at the optimal route for 50k steps, then a sudden collapse). With a floor, advantages smaller
+  than the floor are not blown up.
 - ``recompute_advantages``: GAE recomputed with the current critic at the start of every epoch after the first.
   Timeout bootstraps already added to the rewards at collection are kept (this package's envs terminate at their
   horizons, so they have none).
@@ -58,6 +64,7 @@ MINIBATCH_SAMPLINGS = ("permutation", "replacement")
 TRAINING_OPTION_DEFAULTS: dict[str, Any] = {
     "reward_scale": 1.0,
     "advantage_normalization": "minibatch",
+    "advantage_std_floor": 0.0,
     "recompute_advantages": False,
     "value_loss": "mse",
     "minibatch_sampling": "permutation",
@@ -73,6 +80,7 @@ def _choice(value: Any, name: str, accepted: tuple[str, ...]) -> str:
 def check_training_options(
     reward_scale: Any,
     advantage_normalization: Any,
+    advantage_std_floor: Any,
     recompute_advantages: Any,
     value_loss: Any,
     minibatch_sampling: Any,
@@ -82,6 +90,7 @@ def check_training_options(
 
     :param reward_scale: Positive finite factor on the rewards PPO learns from.
     :param advantage_normalization: One of ``ADVANTAGE_NORMALIZATIONS``.
+    :param advantage_std_floor: Non-negative finite floor on the advantages' standard deviation (raw return units).
     :param recompute_advantages: A bool.
     :param value_loss: One of ``VALUE_LOSSES``.
     :param minibatch_sampling: One of ``MINIBATCH_SAMPLINGS``.
@@ -94,11 +103,18 @@ def check_training_options(
         raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}") from None
     if isinstance(reward_scale, bool) or not math.isfinite(scale) or scale <= 0.0:
         raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+    try:
+        floor = float(advantage_std_floor)
+    except (TypeError, ValueError):
+        raise ValueError(f"advantage_std_floor must be a non-negative finite number, got {advantage_std_floor!r}") from None
+    if isinstance(advantage_std_floor, bool) or not math.isfinite(floor) or floor < 0.0:
+        raise ValueError(f"advantage_std_floor must be a non-negative finite number, got {advantage_std_floor!r}")
     if not isinstance(recompute_advantages, (bool, np.bool_)):
         raise ValueError(f"recompute_advantages must be True or False, got {recompute_advantages!r}")
     return {
         "reward_scale": scale,
         "advantage_normalization": _choice(advantage_normalization, "advantage_normalization", ADVANTAGE_NORMALIZATIONS),
+        "advantage_std_floor": floor,
         "recompute_advantages": bool(recompute_advantages),
         "value_loss": _choice(value_loss, "value_loss", VALUE_LOSSES),
         "minibatch_sampling": _choice(minibatch_sampling, "minibatch_sampling", MINIBATCH_SAMPLINGS),
@@ -176,17 +192,19 @@ class TrainingOptionsMixin:
         *args: Any,
         reward_scale: float = 1.0,
         advantage_normalization: str = "minibatch",
+        advantage_std_floor: float = 0.0,
         recompute_advantages: bool = False,
         value_loss: str = "mse",
         minibatch_sampling: str = "permutation",
         **kwargs: Any,
     ) -> None:
         options = check_training_options(
-            reward_scale, advantage_normalization, recompute_advantages, value_loss, minibatch_sampling
+            reward_scale, advantage_normalization, advantage_std_floor, recompute_advantages, value_loss, minibatch_sampling
         )
         super().__init__(*args, **kwargs)
         self.reward_scale: float = options["reward_scale"]
         self.advantage_normalization: str = options["advantage_normalization"]
+        self.advantage_std_floor: float = options["advantage_std_floor"]
         self.recompute_advantages: bool = options["recompute_advantages"]
         self.value_loss: str = options["value_loss"]
         self.minibatch_sampling: str = options["minibatch_sampling"]
@@ -223,6 +241,14 @@ class TrainingOptionsMixin:
         buffer.values = values_2d.T.reshape(-1, 1)
         buffer.advantages = advantages.T.reshape(-1, 1)
         buffer.returns = returns.T.reshape(-1, 1)
+
+    def _advantage_scale(self, advantages: Any) -> Any:
+        """The divisor of standardisation: SB3's ``std + 1e-8``, or ``max(std, floor)`` with a floor."""
+        floor = self.advantage_std_floor * self.reward_scale
+        if floor == 0.0:
+            return advantages.std() + 1e-8
+        std = advantages.std()
+        return max(float(std), floor)
 
     @staticmethod
     def _observation_batch(buffer: Any, indices: np.ndarray) -> Any:
@@ -261,7 +287,7 @@ class TrainingOptionsMixin:
                 self._recompute_advantages()
             if self.advantage_normalization == "rollout" and (epoch == 0 or self.recompute_advantages):
                 # Over every transition of the rollout, before CVaR-PPO's selection (the reference code's order).
-                buffer.advantages = (buffer.advantages - buffer.advantages.mean()) / (buffer.advantages.std() + 1e-8)
+                buffer.advantages = (buffer.advantages - buffer.advantages.mean()) / self._advantage_scale(buffer.advantages)
             approx_kl_divs = []
             for data in self._minibatches():
                 actions = data.actions
@@ -275,7 +301,7 @@ class TrainingOptionsMixin:
                 values = values.flatten()
                 advantages = data.advantages
                 if per_minibatch_norm and len(advantages) > 1:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                    advantages = (advantages - advantages.mean()) / self._advantage_scale(advantages)
                 ratio = th.exp(log_prob - data.old_log_prob)
                 policy_loss = -th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)).mean()
                 if clip_range_vf is None:
