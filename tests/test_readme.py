@@ -6,11 +6,7 @@ import contextlib
 import io
 from pathlib import Path
 
-import pytest
-
 from sb3_cvar import exact
-
-pytestmark = pytest.mark.slow
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -24,10 +20,18 @@ def test_exact_optima_table_is_the_output_of_the_documented_command() -> None:
     assert printed and in_readme == printed, "rerun `python -m sb3_cvar.exact` and paste its rows into the README"
 
 
-def test_ci_reads_both_commands_from_the_readme() -> None:
+def _readme_command(text: str, marker: str) -> str:
+    after = text.split(f"<!-- {marker} -->", 1)[1].lstrip().splitlines()
+    assert after[0].startswith("```") and after[1].strip(), marker
+    return after[1].strip()
+
+
+def test_ci_reads_its_commands_from_the_readme() -> None:
     text = README.read_text()
-    for marker in ("<!-- setup-command -->", "<!-- test-command -->"):
-        after = text.split(marker, 1)[1].lstrip().splitlines()
-        assert after[0].startswith("```") and after[1].strip(), marker
-    setup = text.split("<!-- setup-command -->", 1)[1].lstrip().splitlines()[1]
+    setup = _readme_command(text, "setup-command")
     assert setup.startswith("pip install torch==2.13.0 && ") and " && python -m rl_zoo3.train --algo capped_ppo" in setup
+    # The fast suite and the slow set are complements: together, .ci/run runs every test.
+    assert _readme_command(text, "test-command") == 'python -m pytest -m "not slow"'
+    assert _readme_command(text, "slow-test-command").startswith("python -m pytest -m slow")
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert "readme_command test-command" in ci and "readme_command slow-test-command" in ci
