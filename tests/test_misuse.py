@@ -207,3 +207,91 @@ def test_cvar_eval_callback_accepts_one_alpha(tmp_path: Path) -> None:
     model.learn(16, callback=callback)
     assert len(callback.evaluations_cvar) == 1 and len(callback.evaluations_cvar[0]) == 1
     assert np.load(tmp_path / "cvar_evaluations.npz")["alphas"].tolist() == [0.2]
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# 4. Loading the wrong kind of .zip: a warm start where it makes sense, else a ValueError at load time
+# ------------------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def zips(tmp_path_factory: pytest.TempPathFactory, ppo_zip: Path) -> dict[str, Path]:
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3 import A2C
+
+    folder = tmp_path_factory.mktemp("kinds")
+    small = {"n_steps": 16, "batch_size": 16, "seed": 0}
+    models = {
+        "MaskablePPO": MaskablePPO("MlpPolicy", av_venv(), **small),
+        "A2C": A2C("MlpPolicy", av_venv(), n_steps=16),
+        **{name: make_algo(name, av_venv(), ppo_zip) for name in ALGOS},
+    }
+    paths = {"PPO": ppo_zip}
+    for name, model in models.items():
+        model.save(folder / f"{name}.zip")
+        paths[name] = folder / f"{name}.zip"
+    data = ppo_zip.read_bytes()
+    (folder / "truncated.zip").write_bytes(data[: len(data) // 2])
+    (folder / "garbage.zip").write_bytes(b"not a zip at all")
+    paths["truncated"], paths["garbage"] = folder / "truncated.zip", folder / "garbage.zip"
+    return paths
+
+
+@pytest.mark.parametrize(
+    ("loader", "kind", "message"),
+    [
+        (CVaRPG, "PPO", r"holds a PPO model; CVaRPG loads CVaRPG models; load it with stable_baselines3\.PPO\.load"),
+        (CappedPPO, "CVaRPG", r"holds a CVaRPG model; CappedPPO loads CappedPPO models \(a warm start from PPO, CVaRPPO\)"),
+        (CappedPPO, "MixCVaRPG", r"holds a MixCVaRPG model.*sb3_cvar\.MixCVaRPG\.load"),
+        (CappedPPO, "MaskablePPO", r"holds a MaskablePPO model.*warm-start MaskableCappedPPO from it"),
+        (CVaRPPO, "MaskableCVaRPPO", r"holds a MaskableCVaRPPO model.*sb3_cvar\.MaskableCVaRPPO\.load"),
+        (MaskableCappedPPO, "PPO", r"holds a PPO model.*warm-start CappedPPO from it with sb3_cvar\.CappedPPO\.load"),
+        (MaskableCVaRPG, "CVaRPG", r"holds a CVaRPG model; MaskableCVaRPG loads MaskableCVaRPG models"),
+        (MixCVaRPG, "CVaRPG", r"holds a CVaRPG model; MixCVaRPG loads MixCVaRPG models"),
+        (CVaRPG, "MixCVaRPG", r"holds a MixCVaRPG model; CVaRPG loads CVaRPG models"),
+        (CVaRPPO, "A2C", r"none of PPO, MaskablePPO or sb3-cvar's algorithms \(policy ActorCriticPolicy\)"),
+    ],
+)
+def test_loading_the_wrong_kind_of_zip_is_refused(loader: type, kind: str, message: str, zips: dict[str, Path]) -> None:
+    with pytest.raises(ValueError, match=message) as error:
+        loader.load(zips[kind], env=av_venv())
+    assert str(zips[kind]) in str(error.value)
+
+
+@pytest.mark.parametrize(
+    ("loader", "kind"),
+    [
+        (CVaRPPO, "PPO"),
+        (CVaRPPO, "CappedPPO"),
+        (CappedPPO, "CVaRPPO"),
+        (MaskableCappedPPO, "MaskablePPO"),
+        (MaskableCVaRPPO, "MaskablePPO"),
+        (MaskableCVaRPPO, "MaskableCappedPPO"),
+    ],
+)
+def test_warm_start_from_another_ppo_kind(loader: type, kind: str, zips: dict[str, Path], tmp_path: Path) -> None:
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    model = loader.load(zips[kind], env=av_venv())
+    _, params, _ = load_from_zip_file(zips[kind])
+    for name, tensor in model.policy.state_dict().items():
+        assert np.array_equal(tensor.numpy(), params["policy"][name].numpy())  # policy and value function kept
+    model.learn(32)
+    if "CVaRPPO" in loader.__name__:
+        assert hasattr(model.rollout_buffer, "set_mask")
+    model.save(tmp_path / "again.zip")
+    loader.load(tmp_path / "again.zip", env=av_venv())  # now its own kind: a resume
+
+
+@pytest.mark.parametrize("loader", [CappedPPO, CVaRPPO, CVaRPG, MixCVaRPG])
+@pytest.mark.parametrize("broken", ["truncated", "garbage"])
+def test_truncated_or_corrupt_zip_names_the_file(loader: type, broken: str, zips: dict[str, Path]) -> None:
+    with pytest.raises(ValueError, match="truncated or corrupt") as error:
+        loader.load(zips[broken], env=av_venv())
+    assert f"{loader.__name__}.load: " in str(error.value) and str(zips[broken]) in str(error.value)
+
+
+def test_load_validates_cvar_alpha(zips: dict[str, Path]) -> None:
+    with pytest.raises(ValueError, match="cvar_alpha"):
+        CVaRPPO.load(zips["CVaRPPO"], env=av_venv(), cvar_alpha=1.5)
+    assert CVaRPPO.load(zips["PPO"], env=av_venv(), cvar_alpha=0.1).cvar_alpha == 0.1

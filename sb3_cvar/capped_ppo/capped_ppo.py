@@ -14,7 +14,6 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -23,7 +22,7 @@ from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardA
 from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
 from sb3_cvar.common.training import TrainingOptionsMixin
-from sb3_cvar.common.validation import check_raw_rewards
+from sb3_cvar.common.validation import check_raw_rewards, read_model_data
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
 __all__ = ["CappedPPO", "ReturnCappingMixin"]
@@ -41,6 +40,9 @@ class ReturnCappingMixin(EpisodeReturnMixin):
     See :class:`CappedPPO` for the method and the arguments.
     """
 
+    #: The kinds of saved model ``load`` takes (their ``Maskable`` versions for a masked algorithm): a resume, then
+    #: warm starts.
+    _load_families: tuple[str, ...] = ("CappedPPO", "PPO", "CVaRPPO")
     # Provided by the SB3 algorithm this is mixed into.
     _vec_normalize_env: VecNormalize | None
     _last_episode_starts: np.ndarray | None
@@ -132,9 +134,11 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         """
         Load a CappedPPO model, or warm-start Return Capping from a trained SB3 ``PPO`` model.
 
-        A CappedPPO checkpoint resumes with its saved cap (floored at a new ``min_cap`` if one is given). Any other
-        PPO ``.zip`` (the paper's "Return Capping (offset)") keeps its policy and value function, and the cap starts
-        at ``initial_cap`` (default ``min_cap``). Risk arguments given here are validated as in the constructor.
+        A CappedPPO checkpoint resumes with its saved cap (floored at a new ``min_cap`` if one is given). A PPO or
+        CVaRPPO ``.zip`` (MaskablePPO or MaskableCVaRPPO for MaskableCappedPPO; the paper's "Return Capping
+        (offset)") keeps its policy and value function, and the cap starts at ``initial_cap`` (default
+        ``min_cap``). Any other file is a ``ValueError`` that says what it holds and which class loads it. Risk
+        arguments given here are validated as in the constructor.
 
         :param path: Path to the ``.zip`` file.
         :param env: The env to continue training on.
@@ -147,9 +151,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             attribute.
         :return: The model.
         """
-        data, _, _ = load_from_zip_file(path, load_data=True, device="cpu", custom_objects=custom_objects)
-        resume = "cap" in (data or {})
-        data = data or {}
+        data = read_model_data(path, custom_objects, cls.__name__)
+        resume = "cap" in data
         defaults = inspect.signature(ReturnCappingMixin.__init__).parameters
         merged = {key: kwargs.get(key, data.get(key, defaults[key].default)) for key in _RISK_ARGUMENTS}
         merged["cvar_alpha"] = check_alpha(merged["cvar_alpha"], "cvar_alpha")

@@ -10,18 +10,22 @@ an adjusted reward, *before* SB3 adds its timeout bootstrap ``γ·V(terminal_obs
 
 from __future__ import annotations
 
+import io
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
+import torch as th
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from sb3_cvar.common.risk import cvar, var
-from sb3_cvar.common.validation import check_raw_rewards
+from sb3_cvar.common.risk import check_alpha, cvar, var
+from sb3_cvar.common.validation import check_model_kind, check_raw_rewards, read_model_data
 
 __all__ = [
     "EpisodeRecorderVecEnv",
@@ -216,6 +220,54 @@ class EpisodeReturnMixin:
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_recorder_venv"]  # type: ignore[misc]
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfEpisodeReturnAlgorithm],
+        path: str | os.PathLike | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfEpisodeReturnAlgorithm:
+        """
+        SB3's ``load``, which first checks that the file holds a model this class can use (its own kind, or a warm
+        start listed in ``_load_families``): anything else, and a truncated or corrupt file, is a ``ValueError``
+        that names the file, what it holds and which class loads it. A warm start uses this class's default
+        rollout buffer (unless ``rollout_buffer_class`` is given).
+
+        :param path: Path to the ``.zip`` file (or an open binary file).
+        :param env: The env to continue training on.
+        :param device: Torch device.
+        :param custom_objects: As in SB3's ``load``.
+        :param print_system_info: As in SB3's ``load``.
+        :param force_reset: As in SB3's ``load``.
+        :param kwargs: Attributes to set on the loaded model.
+        :return: The model.
+        :raises ValueError: If the file cannot be read or holds another kind of model.
+        """
+        families = getattr(cls, "_load_families", None)
+        if families:
+            data = read_model_data(path, custom_objects, cls.__name__)
+            masked_policy = getattr(cls, "policy_aliases", {}).get("MlpPolicy")
+            masked = isinstance(masked_policy, type) and issubclass(masked_policy, MaskableActorCriticPolicy)
+            kind = check_model_kind(data, path, cls.__name__, families, masked)
+            if kind.removeprefix("Maskable") != families[0]:
+                # A warm start: the saved buffer class (PPO's RolloutBuffer, ...) need not be one this class uses.
+                kwargs.setdefault("rollout_buffer_class", None)
+            if "cvar_alpha" in kwargs:
+                kwargs["cvar_alpha"] = check_alpha(kwargs["cvar_alpha"], "cvar_alpha")
+        return super().load(  # type: ignore[misc]
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """

@@ -2,15 +2,29 @@
 
 from __future__ import annotations
 
+import io
+import os
 import warnings
+from typing import Any
 
 import gymnasium as gym
 from gymnasium.wrappers import ClipReward, NormalizeReward, TransformReward
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.env_util import is_wrapped
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_normalize
 
-__all__ = ["REWARD_WRAPPERS", "check_no_reward_normalization", "check_raw_rewards"]
+__all__ = [
+    "MODEL_LOADERS",
+    "REWARD_WRAPPERS",
+    "check_model_kind",
+    "check_no_reward_normalization",
+    "check_raw_rewards",
+    "read_model_data",
+    "saved_model_kind",
+]
 
 
 def check_no_reward_normalization(vec_normalize_env: VecNormalize | None, algo: str) -> None:
@@ -69,3 +83,117 @@ def check_raw_rewards(env: GymEnv | None, algo: str) -> None:
                 stacklevel=3,
             )
             return
+
+
+#: The class that loads each kind of saved model (see :func:`saved_model_kind`).
+MODEL_LOADERS: dict[str, str] = {
+    "PPO": "stable_baselines3.PPO",
+    "MaskablePPO": "sb3_contrib.MaskablePPO",
+    **{
+        name: f"sb3_cvar.{name}"
+        for name in (
+            "CappedPPO",
+            "MaskableCappedPPO",
+            "CVaRPPO",
+            "MaskableCVaRPPO",
+            "CVaRPG",
+            "MaskableCVaRPG",
+            "MixCVaRPG",
+        )
+    },
+}
+
+
+def _file_name(path: Any) -> str:
+    if isinstance(path, (str, os.PathLike)):
+        return os.fspath(path)
+    return str(getattr(path, "name", repr(path)))
+
+
+def read_model_data(path: str | os.PathLike | io.BufferedIOBase, custom_objects: dict[str, Any] | None, algo: str) -> dict:
+    """
+    Read the data (not the weights' use) of an SB3 model ``.zip``, with an error that names the file.
+
+    :param path: The ``.zip`` (the suffix may be omitted, as in SB3's ``load``) or an open binary file.
+    :param custom_objects: As in SB3's ``load``.
+    :param algo: The loading class, for the message.
+    :return: The saved attributes.
+    :raises ValueError: If the file is truncated, corrupt or not an SB3 model.
+    """
+    name = _file_name(path)
+    try:
+        data, params, _ = load_from_zip_file(path, load_data=True, device="cpu", custom_objects=custom_objects)
+    except FileNotFoundError:
+        raise
+    except Exception as error:
+        raise ValueError(
+            f"{algo}.load: could not read {name!r} as an SB3 model .zip; is it truncated or corrupt? ({error})"
+        ) from error
+    finally:
+        if isinstance(path, io.IOBase) and path.seekable():
+            path.seek(0)
+    if not data or not params or "policy_class" not in data:
+        missing = "no data" if not data else ("no weights" if not params else "no policy_class")
+        raise ValueError(
+            f"{algo}.load: {name!r} is not a complete SB3 model .zip ({missing} in it); is it truncated or corrupt?"
+        )
+    return data
+
+
+def saved_model_kind(data: dict[str, Any]) -> str | None:
+    """
+    What a saved model is, from its saved attributes.
+
+    :param data: The data of an SB3 ``.zip`` (see :func:`read_model_data`).
+    :return: A key of :data:`MODEL_LOADERS` (``"PPO"``, ``"MaskableCappedPPO"``, ...), or ``None`` for any other
+        SB3 model.
+    """
+    policy_class = data.get("policy_class")
+    masked = isinstance(policy_class, type) and issubclass(policy_class, MaskableActorCriticPolicy)
+    if "risk_neutral_model" in data:
+        return "MixCVaRPG"
+    if "cap" in data and "cap_eta" in data:
+        family = "CappedPPO"
+    elif "cvar_alpha" in data:
+        family = "CVaRPPO" if "clip_range" in data else "CVaRPG"
+    elif "clip_range" in data and (masked or (isinstance(policy_class, type) and issubclass(policy_class, ActorCriticPolicy))):
+        family = "PPO"  # (or MaskablePPO: sb3-contrib's masked policies are not ActorCriticPolicy subclasses)
+    else:
+        return None
+    return f"Maskable{family}" if masked else family
+
+
+def check_model_kind(data: dict[str, Any], path: Any, algo: str, families: tuple[str, ...], masked: bool) -> str:
+    """
+    Refuse, at load time, a ``.zip`` that the loading class cannot use.
+
+    :param data: The file's data (see :func:`read_model_data`).
+    :param path: The file, for the message.
+    :param algo: The loading class's name.
+    :param families: Unmasked names of the kinds it loads: its own first (a resume), then warm starts.
+    :param masked: Whether the loading class uses sb3-contrib's masked policies (it then loads the ``Maskable``
+        kinds instead).
+    :return: The file's kind (one of the accepted ones).
+    :raises ValueError: Naming what the file holds and which class loads it.
+    """
+    prefix = "Maskable" if masked else ""
+    accepted = tuple(family if family == "MixCVaRPG" else prefix + family for family in families)
+    kind = saved_model_kind(data)
+    if kind in accepted:
+        return kind  # type: ignore[return-value]
+    if kind is None:
+        policy_class = data.get("policy_class")
+        policy = getattr(policy_class, "__name__", repr(policy_class))
+        holds = f"an SB3 model that is none of PPO, MaskablePPO or sb3-cvar's algorithms (policy {policy})"
+        advice = "load it with the SB3 class that saved it"
+    else:
+        holds = f"a {kind} model"
+        advice = f"load it with {MODEL_LOADERS[kind]}.load"
+        source_family = kind.removeprefix("Maskable")
+        counterpart = (
+            f"Maskable{algo.removeprefix('Maskable')}" if kind.startswith("Maskable") else algo.removeprefix("Maskable")
+        )
+        if source_family in families[1:] and counterpart in MODEL_LOADERS and counterpart != algo:
+            advice += f", or warm-start {counterpart} from it with {MODEL_LOADERS[counterpart]}.load"
+    warm = f" (a warm start from {', '.join(accepted[1:])})" if len(accepted) > 1 else ""
+    raise ValueError(f"{algo}.load: {_file_name(path)!r} holds {holds}; {algo} loads {accepted[0]} models{warm}; {advice}")

@@ -243,6 +243,8 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
     #: The rollout buffers this algorithm accepts: (flat observations, ``Dict`` observations).
     weight_buffer_classes: tuple[type, type] = (CVaRPGRolloutBuffer, CVaRPGDictRolloutBuffer)
     rollout_buffer: CVaRPGRolloutBuffer | CVaRPGDictRolloutBuffer  # type: ignore[assignment]
+    #: The kind of saved model ``load`` takes (``MaskableCVaRPG`` for MaskableCVaRPG); anything else is refused.
+    _load_families: tuple[str, ...] = ("CVaRPG",)
     policy: ActorCriticPolicy
 
     def __init__(

@@ -55,6 +55,9 @@ class CVaRPPOMixin(EpisodeReturnMixin):
     #: The selection buffers this algorithm accepts: (flat observations, ``Dict`` observations).
     selection_buffer_classes: tuple[type, type] = (MaskedRolloutBuffer, MaskedDictRolloutBuffer)
     rollout_buffer: MaskedRolloutBuffer | MaskedDictRolloutBuffer
+    #: The kinds of saved model ``load`` takes (their ``Maskable`` versions for MaskableCVaRPPO): a resume, then
+    #: warm starts (policy and value function kept, the masked buffer installed).
+    _load_families: tuple[str, ...] = ("CVaRPPO", "PPO", "CappedPPO")
     # Provided by the SB3 algorithm this is mixed into.
     _vec_normalize_env: Any
     rollout_buffer_class: type | None

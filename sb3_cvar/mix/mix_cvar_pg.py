@@ -203,6 +203,7 @@ class MixCVaRPG(CVaRPG):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MixturePolicy}
     policy: MixturePolicy
+    _load_families = ("MixCVaRPG",)
 
     def __init__(
         self,
