@@ -102,6 +102,61 @@ def enumerate_returns(model: FiniteModel, probs_fn: ProbsFn, max_layers: int = 1
     raise RuntimeError("the outcome tree did not terminate")
 
 
+def check_action(action: Any, n_actions: int, obs: np.ndarray) -> int:
+    """
+    Validate an action returned by a policy function.
+
+    :param action: The action.
+    :param n_actions: Number of actions.
+    :param obs: The observation it answered (for the message).
+    :return: The action as an index.
+    :raises ValueError: Unless it is an integer in ``0..n_actions - 1``.
+    """
+    try:
+        number = float(action)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if not (np.isfinite(number) and number == int(number) and 0 <= number < n_actions) or isinstance(action, (bool, np.bool_)):
+        raise ValueError(
+            f"policy returned action {action!r} at observation {obs.tolist()}; an action must be an integer in "
+            f"0..{n_actions - 1} (or return a vector of {n_actions} action probabilities)"
+        )
+    return int(number)
+
+
+def check_action_probs(probs: np.ndarray, n_actions: int, obs: np.ndarray) -> np.ndarray:
+    """
+    Validate a vector of action probabilities returned by a policy function.
+
+    :param probs: The vector (normalised here if its sum is positive but not 1).
+    :param n_actions: Number of actions.
+    :param obs: The observation it answered (for the message).
+    :return: The probabilities, summing to 1.
+    :raises ValueError: Unless it has ``n_actions`` finite, non-negative entries with a positive sum.
+    """
+    try:
+        values = np.asarray(probs, dtype=np.float64)
+    except (TypeError, ValueError):
+        values = np.full(n_actions + 1, np.nan)
+    if values.ndim > 1 and all(size == 1 for size in values.shape[:-1]):
+        values = values.reshape(-1)  # a batch of one observation's probabilities
+    problem = None
+    if values.ndim != 1 or values.size != n_actions:
+        problem = f"has shape {values.shape}, not ({n_actions},)"
+    elif not np.isfinite(values).all():
+        problem = "has non-finite entries"
+    elif (values < 0).any():
+        problem = "has negative entries"
+    elif values.sum() <= 0:
+        problem = "sums to 0"
+    if problem is not None:
+        raise ValueError(
+            f"policy returned action probabilities {np.asarray(probs).tolist()} at observation {obs.tolist()}, which "
+            f"{problem}; a probability vector must have {n_actions} finite entries >= 0 with a positive sum"
+        )
+    return values / values.sum()
+
+
 def policy_probs_fn(model: FiniteModel, policy: Any, n_actions: int, deterministic: bool) -> ProbsFn:
     """
     Turn a callable policy or an SB3 model into ``nodes -> action probabilities``.
@@ -125,6 +180,11 @@ def policy_probs_fn(model: FiniteModel, policy: Any, n_actions: int, determinist
                 tensor = sb3_policy.obs_to_tensor(obs)[0]
                 distribution = sb3_policy.get_distribution(tensor, **masks).distribution
                 probs = distribution.probs.cpu().numpy().astype(np.float64)
+            if probs.ndim != 2 or probs.shape[1] != n_actions:
+                raise ValueError(
+                    f"policy: the SB3 model's action distribution has shape {probs.shape[1:]}, but the env has "
+                    f"{n_actions} actions (a Discrete({n_actions}) model is needed)"
+                )
             if deterministic:  # SB3's deterministic action for a Categorical is its mode
                 return np.eye(n_actions)[probs.argmax(axis=1)]
             return probs / probs.sum(axis=1, keepdims=True)
@@ -134,11 +194,12 @@ def policy_probs_fn(model: FiniteModel, policy: Any, n_actions: int, determinist
     def callable_probs(nodes: list[Node]) -> np.ndarray:
         rows = np.zeros((len(nodes), n_actions))
         for i, (state, ret) in enumerate(nodes):
-            out = np.asarray(policy(model.obs(state, ret)))
+            obs = model.obs(state, ret)
+            out = np.asarray(policy(obs))
             if out.ndim == 0 or out.size == 1:  # an action
-                rows[i, int(out.ravel()[0])] = 1.0
+                rows[i, check_action(out.ravel()[0], n_actions, obs)] = 1.0
             else:  # a probability vector over the actions
-                rows[i] = out / out.sum()
+                rows[i] = check_action_probs(out, n_actions, obs)
         if deterministic:
             rows = np.eye(n_actions)[rows.argmax(axis=1)]
         return rows

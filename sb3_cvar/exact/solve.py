@@ -27,11 +27,24 @@ def finite_model(env_id: str, env_kwargs: dict[str, Any]) -> tuple[FiniteModel |
     Make the registered env and its finite model.
 
     :param env_id: The registered environment id.
-    :param env_kwargs: Keyword arguments of the environment.
+    :param env_kwargs: Keyword arguments of the environment (and of ``gym.make``).
     :return: ``(model, env)``; the model is ``None`` for an env without a finite outcome set.
+    :raises ValueError: For ``max_episode_steps`` shorter than the env's own horizon (``gym.make``'s time limit,
+        which the models do not model: set the env's ``n_rounds`` / ``max_steps`` instead).
     """
     env = gym.make(env_id, **env_kwargs)
     core = env.unwrapped
+    limit = env_kwargs.get("max_episode_steps")
+    if limit is not None:
+        horizon_name = "n_rounds" if isinstance(core, BettingEnv) else "max_steps"
+        horizon = getattr(core, horizon_name, None)
+        if horizon is None or limit < horizon:
+            env.close()
+            raise ValueError(
+                f"max_episode_steps={limit!r} would truncate {env_id}'s episodes (gym.make's TimeLimit) before their "
+                f"own end (they last up to {horizon} steps), which the exact model does not model; set the env's "
+                f"horizon instead ({horizon_name}={limit!r}) or drop max_episode_steps (accepted: None or >= {horizon})"
+            )
     try:
         return_scale: float | None = float(env.get_wrapper_attr("return_scale"))
     except AttributeError:
