@@ -295,3 +295,58 @@ def test_load_validates_cvar_alpha(zips: dict[str, Path]) -> None:
     with pytest.raises(ValueError, match="cvar_alpha"):
         CVaRPPO.load(zips["CVaRPPO"], env=av_venv(), cvar_alpha=1.5)
     assert CVaRPPO.load(zips["PPO"], env=av_venv(), cvar_alpha=0.1).cvar_alpha == 0.1
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# Smaller items
+# ------------------------------------------------------------------------------------------------------------------
+
+
+class NaNAt(gym.Env):
+    """Observation ``[t, 0]``, turned NaN at step ``bad_step`` (0: at reset); reward ``inf`` at ``inf_step``."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, bad_step: int | None = None, inf_step: int | None = None) -> None:
+        self.bad_step, self.inf_step, self.t = bad_step, inf_step, 0
+
+    def _obs(self) -> np.ndarray:
+        return np.array([np.nan if self.t == self.bad_step else self.t, 0.0], np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        reward = np.inf if self.t == self.inf_step else 1.0
+        return self._obs(), reward, self.t >= 100, False, {}
+
+
+@pytest.mark.parametrize("algo_class", [CappedPPO, CVaRPPO, CVaRPG])
+def test_nan_observation_names_the_env_copy_and_step(algo_class: type) -> None:
+    env = DummyVecEnv([NaNAt, lambda: NaNAt(bad_step=21)])
+    model = algo_class("MlpPolicy", env, n_steps=16, batch_size=16)
+    message = r"env 1 returned a non-finite observation at its step 21 \(step 5 of the current rollout, both counted from 1\)"
+    with pytest.raises(ValueError, match=message):
+        model.learn(64)
+    with pytest.raises(ValueError, match="env 0 returned a non-finite observation at reset"):
+        algo_class("MlpPolicy", NaNAt(bad_step=0), n_steps=16, batch_size=16).learn(16)
+
+
+def test_non_finite_reward_counts_both_steps_from_one() -> None:
+    model = CappedPPO("MlpPolicy", NaNAt(inf_step=19), n_steps=16, batch_size=16)
+    with pytest.raises(ValueError, match=r"env 0 returned a non-finite reward inf at its step 19 \(step 3 of the current"):
+        model.learn(64)
+
+
+@pytest.mark.parametrize("scale", ["a", None, [1.0], np.nan, 0.0, -1.0])
+def test_cumulative_return_observation_rejects_bad_scales(scale: Any) -> None:
+    from sb3_cvar import CumulativeReturnObservation
+
+    with pytest.raises(ValueError, match="return_scale must be a finite number > 0"):
+        CumulativeReturnObservation(gym.make("CartPole-v1"), return_scale=scale)
+    with pytest.raises(ValueError, match="return_bound must be a number > 0 or None"):
+        CumulativeReturnObservation(gym.make("CartPole-v1"), return_bound="big")

@@ -123,7 +123,8 @@ class EpisodeReturns:
             index = int(np.flatnonzero(~np.isfinite(rewards))[0])
             raise ValueError(
                 f"env {index} returned a non-finite reward {float(rewards[index])} at its step {self.total_steps + 1} "
-                f"(step {self.step} of the current rollout); static-CVaR learning needs finite rewards"
+                f"(step {self.step + 1} of the current rollout, both counted from 1); static-CVaR learning needs "
+                "finite rewards"
             )
         previous = self.running
         current = previous + rewards
@@ -143,6 +144,24 @@ class EpisodeReturns:
         self.step += 1
         self.total_steps += 1
         return previous, current
+
+
+def _check_finite_observation(obs: Any, when: str) -> None:
+    """
+    :param obs: A vectorised observation (an array with one row per env copy, or a dict of them).
+    :param when: When it was returned, for the message.
+    :raises ValueError: If a float observation has a NaN or infinite entry (naming the env copy).
+    """
+    for key, value in obs.items() if isinstance(obs, dict) else [(None, obs)]:
+        array = np.asarray(value)
+        if not np.issubdtype(array.dtype, np.floating) or np.isfinite(array).all():
+            continue
+        index = int(np.flatnonzero(~np.isfinite(array.reshape(len(array), -1)).all(axis=1))[0])
+        part = "" if key is None else f" (key {key!r})"
+        raise ValueError(
+            f"env {index} returned a non-finite observation{part} {when}: {array[index].tolist()}; the policy cannot "
+            "act on it (fix the env, or clip its observations)"
+        )
 
 
 class EpisodeRecorderVecEnv(VecEnvWrapper):
@@ -172,11 +191,17 @@ class EpisodeRecorderVecEnv(VecEnvWrapper):
         self.reward_scale = reward_scale
 
     def reset(self) -> Any:
-        return self.venv.reset()
+        obs = self.venv.reset()
+        _check_finite_observation(obs, "at reset")
+        return obs
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
         previous, current = self.episodes.record(rewards, dones)
+        _check_finite_observation(
+            obs,
+            f"at its step {self.episodes.total_steps} (step {self.episodes.step} of the current rollout, both counted from 1)",
+        )
         if self.adjustment is not None:
             rewards = np.asarray(self.adjustment(previous, current, rewards), dtype=np.float32)
         if self.reward_scale != 1.0:
@@ -299,6 +324,8 @@ class EpisodeReturnMixin:
             recorder = self._recorder_venv = EpisodeRecorderVecEnv(env, self.episode_returns)
         recorder.adjustment = self._reward_adjustment()
         recorder.reward_scale = float(getattr(self, "reward_scale", 1.0))
+        if self.episode_returns.total_steps == 0:
+            _check_finite_observation(self._last_obs, "at reset")
         self.episode_returns.begin_rollout()
         # Extra arguments (e.g. MaskablePPO's use_masking) go through unchanged.
         completed = super().collect_rollouts(recorder, callback, rollout_buffer, n_rollout_steps, *args, **kwargs)  # type: ignore[misc]

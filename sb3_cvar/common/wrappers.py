@@ -24,6 +24,10 @@ __all__ = [
 DEFAULT_RETURN_SCALE = 1.0 / 256.0
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 class CumulativeReturnObservation(gym.Wrapper):
     """
     Append the running undiscounted return of the current episode to a flat ``Box`` observation.
@@ -52,10 +56,10 @@ class CumulativeReturnObservation(gym.Wrapper):
                 f"CumulativeReturnObservation needs a 1-D Box observation space, got {space!r}; "
                 "flatten the observation first (gymnasium.wrappers.FlattenObservation)"
             )
-        if not (np.isfinite(return_scale) and return_scale > 0):
-            raise ValueError(f"return_scale must be finite and > 0, got {return_scale!r}")
-        if return_bound is not None and not return_bound > 0:
-            raise ValueError(f"return_bound must be > 0 or None, got {return_bound!r}")
+        if not (_is_number(return_scale) and np.isfinite(return_scale) and return_scale > 0):
+            raise ValueError(f"return_scale must be a finite number > 0, got {return_scale!r}")
+        if return_bound is not None and not (_is_number(return_bound) and return_bound > 0):
+            raise ValueError(f"return_bound must be a number > 0 or None, got {return_bound!r}")
         self.return_scale = float(return_scale)
         bound = np.inf if return_bound is None else float(return_bound) * self.return_scale
         dtype = space.dtype if np.issubdtype(space.dtype, np.floating) else np.float32
