@@ -10,7 +10,8 @@ finder imports this module and calls :func:`find_zoo_spec`, which lets ``rl_zoo3
 This module owns the handover: it imports ``sb3_cvar.zoo`` (lazily, once ``rl_zoo3`` is loaded) and gives it
 :func:`when_imported` for the deferred ``ExperimentManager`` patch; ``sb3_cvar.zoo`` never imports this module.
 
-Standard library only. Set ``SB3_CVAR_NO_ZOO_HOOK=1`` to switch the hook off.
+Standard library only. Set ``SB3_CVAR_NO_ZOO_HOOK=1`` (or ``true``, ``yes``, ``on``) to switch the hook off;
+``0``, ``false`` or an empty value leave it on.
 """
 
 import sys
@@ -72,10 +73,15 @@ def _register_with_zoo(_module):
     register_with_zoo(when_imported)
 
 
+#: Values of ``SB3_CVAR_NO_ZOO_HOOK`` that switch the hook off (case-insensitive); anything else (``0``, ``false``,
+#: empty) leaves it on.
+TRUE_VALUES = frozenset({"1", "true", "yes", "on"})
+
+
 def _switched_off():
     import os
 
-    return bool(os.environ.get("SB3_CVAR_NO_ZOO_HOOK"))
+    return os.environ.get("SB3_CVAR_NO_ZOO_HOOK", "").strip().lower() in TRUE_VALUES
 
 
 def find_zoo_spec(name, path=None, target=None):

@@ -350,3 +350,16 @@ def test_cumulative_return_observation_rejects_bad_scales(scale: Any) -> None:
         CumulativeReturnObservation(gym.make("CartPole-v1"), return_scale=scale)
     with pytest.raises(ValueError, match="return_bound must be a number > 0 or None"):
         CumulativeReturnObservation(gym.make("CartPole-v1"), return_bound="big")
+
+
+@pytest.mark.parametrize(
+    ("value", "off"),
+    [("1", True), ("true", True), ("YES", True), (" on ", True), ("0", False), ("false", False), ("", False), ("no", False)],
+)
+def test_zoo_hook_switch_takes_only_true_values(value: str, off: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sb3_cvar_zoo_hook
+
+    monkeypatch.setenv("SB3_CVAR_NO_ZOO_HOOK", value)
+    assert sb3_cvar_zoo_hook._switched_off() is off
+    monkeypatch.delenv("SB3_CVAR_NO_ZOO_HOOK")
+    assert sb3_cvar_zoo_hook._switched_off() is False
