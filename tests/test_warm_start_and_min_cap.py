@@ -66,6 +66,7 @@ def test_loading_a_capped_checkpoint_resumes_its_cap(tmp_path: Path) -> None:
     assert CappedPPO.load(tmp_path / "capped", min_cap=model.cap + 1).cap == model.cap + 1  # floored at a raised min_cap
 
 
+@pytest.mark.slow  # an RL Zoo run in a subprocess
 def test_rl_zoo_warm_start_with_trained_agent(ppo_zip: Path, tmp_path: Path) -> None:
     small = ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1", "min_cap:-8"]
     run(train_args("capped_ppo", "CappedBetting-v0", 128, small, "-i", str(ppo_zip)), tmp_path)

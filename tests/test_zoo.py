@@ -137,21 +137,37 @@ def test_capped_ppo_trains_on_every_env_with_its_shipped_row(env_id: str, tmp_pa
         assert config[key] == expected[key], key
 
 
-@pytest.mark.parametrize(("algo", "class_name"), [
-    ("maskable_cvar_ppo", "MaskableCVaRPPO"), ("maskable_cvar_pg", "MaskableCVaRPG"), ("ppo_mask", "MaskablePPO"),
-])
-def test_masked_baselines_train_with_their_shipped_rows(algo: str, class_name: str, tmp_path: Path) -> None:
-    env_id = "CappedGuardedMazeDiscrete-v0"
-    run(train_args(algo, env_id, 256, ["n_envs:2", "n_steps:64", "batch_size:64"]), tmp_path)
-    (run_dir,) = (tmp_path / "logs" / algo).iterdir()
-    with open(run_dir / env_id / "config.yml") as file:
+MASKED = {"maskable_cvar_ppo": "MaskableCVaRPPO", "maskable_cvar_pg": "MaskableCVaRPG", "ppo_mask": "MaskablePPO"}
+MASKED_ENV = "CappedGuardedMazeDiscrete-v0"
+
+
+@pytest.fixture(scope="module")
+def masked_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One short zoo run per masked baseline, shared by the tests below: ``{algo: its run folder}``."""
+    runs = {}
+    for algo in MASKED:
+        cwd = tmp_path_factory.mktemp(algo)
+        run(train_args(algo, MASKED_ENV, 256, ["n_envs:2", "n_steps:64", "batch_size:64"]), cwd)
+        (runs[algo],) = (cwd / "logs" / algo).iterdir()
+    return runs
+
+
+@pytest.mark.parametrize("algo", list(MASKED))
+def test_masked_baselines_train_with_their_shipped_rows(algo: str, masked_runs: dict[str, Path]) -> None:
+    with open(masked_runs[algo] / MASKED_ENV / "config.yml") as file:
         config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
-    expected = yaml.safe_load((Path(__file__).resolve().parents[1] / "hyperparams" / f"{algo}.yml").read_text())[env_id]
+    expected = yaml.safe_load((Path(__file__).resolve().parents[1] / "hyperparams" / f"{algo}.yml").read_text())[MASKED_ENV]
     for key in ("n_epochs", "learning_rate", "max_grad_norm"):
         assert config[key] == expected[key], key
     assert ("cvar_alpha" in config) == (algo != "ppo_mask")
+
+
+def test_masked_baselines_load_through_the_zoos_algos(masked_runs: dict[str, Path], tmp_path: Path) -> None:
+    # One fresh interpreter loads all three saved models through rl_zoo3's ALGOS, as rl_zoo3.enjoy would.
     code = (
-        "import rl_zoo3, sys; from rl_zoo3.utils import ALGOS; "
-        f"model = ALGOS[{algo!r}].load(sys.argv[1], device='cpu'); print(type(model).__name__)"
+        "import rl_zoo3, sys; from rl_zoo3.utils import ALGOS\n"
+        "for algo, path in zip(sys.argv[1::2], sys.argv[2::2]):\n"
+        "    print(type(ALGOS[algo].load(path, device='cpu')).__name__)"
     )
-    assert run(["-c", code, str(run_dir / f"{env_id}.zip")], tmp_path).stdout.split()[-1] == class_name
+    args = [str(arg) for algo, run_dir in masked_runs.items() for arg in (algo, run_dir / f"{MASKED_ENV}.zip")]
+    assert run(["-c", code, *args], tmp_path).stdout.split()[-len(MASKED) :] == list(MASKED.values())
