@@ -16,6 +16,7 @@ import importlib
 import importlib.resources
 import inspect
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -30,7 +31,7 @@ from sb3_cvar.cvar_pg import CVaRPG, MaskableCVaRPG
 from sb3_cvar.cvar_ppo import CVaRPPO, MaskableCVaRPPO
 from sb3_cvar.mix import MixCVaRPG
 
-__all__ = ["CONTRIB_ZOO_ALGOS", "HYPERPARAMS_DIR", "ZOO_ALGOS", "default_config", "register_with_zoo"]
+__all__ = ["CONTRIB_ZOO_ALGOS", "HYPERPARAMS_DIR", "ZOO_ALGOS", "check_default_config", "default_config", "register_with_zoo"]
 
 #: RL Zoo ``--algo`` names of this package's algorithms.
 ZOO_ALGOS: dict[str, type[BaseAlgorithm]] = {
@@ -76,6 +77,46 @@ def default_config(algo: str, env_id: str) -> Path | None:
     return None
 
 
+def _zoo_hyperparams_dir() -> Path:
+    import rl_zoo3
+
+    return Path(rl_zoo3.__file__).parent / "hyperparams"
+
+
+def check_default_config(algo: str, env_id: str) -> None:
+    """
+    Say what RL Zoo will train with when no ``--conf-file`` is given and no hyperparameter file has a row for
+    ``env_id``.
+
+    :param algo: RL Zoo algorithm name.
+    :param env_id: Gymnasium env id.
+    :raises ValueError: For sb3-contrib's ``ppo_mask`` (which RL Zoo has no file for) on an env without a row,
+        naming the algorithm, the env and the files that do have rows.
+    """
+    rows = _rows(algo)
+    if env_id in rows:
+        return
+    if algo in CONTRIB_ZOO_ALGOS and not (_zoo_hyperparams_dir() / f"{algo}.yml").is_file():
+        with_env = sorted(name for name in (*ZOO_ALGOS, *CONTRIB_ZOO_ALGOS, "ppo") if env_id in _rows(name))
+        files = ", ".join(f"{name}.yml" for name in with_env) or "none"
+        raise ValueError(
+            f"--algo {algo} has no hyperparameters for --env {env_id}: RL Zoo has no {algo}.yml and sb3-cvar's "
+            f"{HYPERPARAMS_DIR / f'{algo}.yml'} has rows for {', '.join(sorted(rows)) or 'no env'}; pass --conf-file "
+            f"with a row for {env_id} (sb3-cvar's files with a row for it: {files})"
+        )
+    if algo in ZOO_ALGOS and "default" in rows:
+        capped = "capped" in algo
+        warnings.warn(
+            f"--algo {algo}: {HYPERPARAMS_DIR / f'{algo}.yml'} has no row for {env_id}, so its 'default' row is used: "
+            + ("min_cap 0 and " if capped else "")
+            + "observations without the running return Σr that static CVaR needs. Add a row (--conf-file) that wraps "
+            "the env in sb3_cvar.CumulativeReturnObservation (env_wrapper)"
+            + (" and sets min_cap for this env (e.g. -params min_cap:-100.0 or min_cap:\"'random'\")" if capped else ""),
+            UserWarning,
+            stacklevel=3,
+        )
+
+
 def _patch_experiment_manager(module: ModuleType) -> None:
     manager = module.ExperimentManager
     original = manager.__init__
@@ -93,6 +134,8 @@ def _patch_experiment_manager(module: ModuleType) -> None:
                 f"RL Zoo's -optimize maximises the *mean* evaluation reward, not CVaR, so sb3-cvar does not support it "
                 f"for --algo {algo}; tune {algo} with your own objective (e.g. sb3_cvar.cvar of evaluation returns)"
             )
+        if bound.arguments.get("config") is None:
+            check_default_config(algo, env_id)
         original(self, *args, **kwargs)
         if bound.arguments.get("config") is None:
             path = default_config(algo, env_id)

@@ -363,3 +363,24 @@ def test_zoo_hook_switch_takes_only_true_values(value: str, off: bool, monkeypat
     assert sb3_cvar_zoo_hook._switched_off() is off
     monkeypatch.delenv("SB3_CVAR_NO_ZOO_HOOK")
     assert sb3_cvar_zoo_hook._switched_off() is False
+
+
+def test_zoo_ppo_mask_without_a_row_names_algo_env_and_files() -> None:
+    from sb3_cvar.zoo import check_default_config
+
+    with pytest.raises(ValueError, match=r"--algo ppo_mask has no hyperparameters for --env CartPole-v1.*rows for Capped"):
+        check_default_config("ppo_mask", "CartPole-v1")
+    check_default_config("ppo_mask", "CappedAutonomousVehicle-v0")  # has a row
+
+
+@pytest.mark.parametrize("algo", ["capped_ppo", "maskable_capped_ppo", "cvar_ppo", "cvar_pg"])
+def test_zoo_default_row_warns(algo: str) -> None:
+    from sb3_cvar.zoo import check_default_config
+
+    with pytest.warns(UserWarning, match="no row for CartPole-v1.*CumulativeReturnObservation") as record:
+        check_default_config(algo, "CartPole-v1")
+    assert ("min_cap" in str(record[0].message)) == ("capped" in algo)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_default_config(algo, "CappedBetting-v0" if "maskable" not in algo else "CappedAutonomousVehicle-v0")
+        check_default_config("ppo", "CartPole-v1")  # the zoo's own ppo.yml: nothing to say
