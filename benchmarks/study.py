@@ -74,6 +74,11 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rollout_floor": ("(2), std floored at 1", ("advantage_normalization:'rollout'", "advantage_std_floor:1.0")),
     "reference_floor": ("(1)-(6), std floored at 1", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0")),
     "scale_none": ("(1), no advantage standardisation", ("reward_scale:0.00390625", "advantage_normalization:'none'")),
+    # Added after seed 0 of the floor arms: the collapses come in one update whose mean KL is 3-40x the usual.
+    "target_kl": ("SB3's KL early stopping, target_kl 0.02", ("target_kl:0.02",)),
+    "target_kl_lin_lr": ("target_kl 0.02 + linear learning-rate decay", ("target_kl:0.02", "learning_rate:'lin_1e-3'")),
+    "reference_floor_kl": ("(1)-(6), std floor 1, target_kl 0.02", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
+                                                                     "target_kl:0.02")),
 }
 
 #: Per env: (threshold a seed's last-10 batch CVaR must reach, what it means).
