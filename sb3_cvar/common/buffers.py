@@ -66,7 +66,8 @@ def flatten_rollout(buffer: Any) -> None:
             buffer.observations[key] = flatten(obs)
     else:
         buffer.observations = flatten(buffer.observations)
-    for name in _FLAT_FIELDS:
+    # A subclass's own per-transition arrays (e.g. CVaR-PG's episode weights) are listed in ``extra_flat_fields``.
+    for name in (*_FLAT_FIELDS, *getattr(buffer, "extra_flat_fields", ())):
         if hasattr(buffer, name):
             setattr(buffer, name, flatten(getattr(buffer, name)))
     buffer.generator_ready = True

@@ -118,6 +118,8 @@ class _EpisodeWeightsMixin:
     n_envs: int
     generator_ready: bool
     episode_weights: np.ndarray
+    #: Flattened with the standard per-transition arrays (:func:`sb3_cvar.common.buffers.flatten_rollout`).
+    extra_flat_fields = ("episode_weights",)
 
     def reset(self) -> None:
         super().reset()  # type: ignore[misc]
@@ -133,11 +135,6 @@ class _EpisodeWeightsMixin:
             raise ValueError(f"weights must have shape {(self.buffer_size, self.n_envs)}, got {episode_weights.weights.shape}")
         self.set_mask(episode_weights.mask)  # type: ignore[attr-defined]
         self.episode_weights = episode_weights.weights.astype(np.float32)
-
-    def _flatten_once(self) -> None:
-        if not self.generator_ready:
-            self.episode_weights = self.swap_and_flatten(self.episode_weights)  # type: ignore[attr-defined]
-        super()._flatten_once()  # type: ignore[misc]
 
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> CVaRPGSamples:  # type: ignore[override]
         samples = super()._get_samples(batch_inds, env)  # type: ignore[misc]
