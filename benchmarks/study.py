@@ -79,6 +79,11 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "target_kl_lin_lr": ("target_kl 0.02 + linear learning-rate decay", ("target_kl:0.02", "learning_rate:'lin_1e-3'")),
     "reference_floor_kl": ("(1)-(6), std floor 1, target_kl 0.02", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
                                                                      "target_kl:0.02")),
+    # Added after reference_floor_kl's 5 seeds: its 2 failures never found the guard-avoiding route (entropy gone).
+    "rfk_ent_0.003": ("reference_floor_kl, ent_coef 0.003", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
+                                                         "target_kl:0.02", "ent_coef:0.003")),
+    "rfk_ent_0.01": ("reference_floor_kl, ent_coef 0.01", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
+                                                       "target_kl:0.02", "ent_coef:0.01")),
 }
 
 #: Per env: (threshold a seed's last-10 batch CVaR must reach, what it means).
