@@ -153,6 +153,11 @@ def write_results_md(
     if figures:
         lines += ["", "## Figures", ""]
         lines += [f"![{fig.stem}](results/{fig.name})" for fig in figures]
+    study = path.parent / "results" / "study.md"
+    if study.is_file():
+        # The study's own generated tables (per env, which seeds reach which threshold), under one heading.
+        body = study.read_text().splitlines()[1:]
+        lines += ["", "## Training study (issue 9)", *[f"#{line}" if line.startswith("## ") else line for line in body]]
     lines += [
         "",
         "## Related studies",
@@ -160,6 +165,9 @@ def write_results_md(
         "- `results/variants.md` (`python -m benchmarks.variants`): invalid-action masking on the autonomous vehicle,",
         "  learning-rate decay and advantage normalisation on the discrete maze, and 1 / 4 / 20 env copies at the same",
         "  1000 steps per update (curves and env steps per CPU second).",
+        "- `results/study.md` (`python -m benchmarks.study`): the training study of issue 9, one option of",
+        "  `sb3_cvar.common.training` at a time on Return Capping (section above); `results/betting_gap.md`",
+        "  (`python -m benchmarks.betting_gap`): the betting game's gap to the exact optimum, per seed.",
         "- `results/throughput.md` (`python -m benchmarks.throughput`): CappedPPO and CVaRPPO against SB3 PPO at the",
         "  betting game's paper settings, and CappedPPO with 1 / 10 / 50 env copies at the same 5000 steps per update.",
         "- The masked algorithms (`maskable_*`, `ppo_mask`) are the paper's methods with sb3-contrib's invalid-action",
