@@ -82,6 +82,11 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # Added after reference_floor_kl's 5 seeds: its 2 failures never found the guard-avoiding route (entropy gone).
     "rfk_ent_0.003": ("reference_floor_kl, ent_coef 0.003", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
                                                          "target_kl:0.02", "ent_coef:0.003")),
+    # Added after reference_floor_kl's first betting seeds: final cap 55 against the optimal VaR 34.3.
+    "rfk_eta_0.05": ("reference_floor_kl, cap step η 0.05", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
+                                                          "target_kl:0.02", "cap_eta:0.05")),
+    "rfk_eta_0.05_lin_lr": ("reference_floor_kl, η 0.05, linear lr decay", (*_REFERENCE, _ORTHO_OFF,
+                            "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:0.05", "learning_rate:'lin_1e-3'")),
     "rfk_ent_0.01": ("reference_floor_kl, ent_coef 0.01", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
                                                        "target_kl:0.02", "ent_coef:0.01")),
 }
