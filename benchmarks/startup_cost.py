@@ -4,7 +4,8 @@ Builds a throw-away venv with only sb3-cvar installed (no dependencies: the hook
 ``python -c pass`` with the ``.pth`` file in place and with it renamed away, interleaved, and reports the medians.
 Byte-code caching is left on (as after a normal ``pip install``), whatever ``PYTHONDONTWRITEBYTECODE`` says here.
 
-    python -m benchmarks.startup_cost            # writes benchmarks/results/startup_cost.md
+    python -m benchmarks.startup_cost                    # prints the table
+    python -m benchmarks.startup_cost --update-results   # and writes benchmarks/results/startup_cost.md
 """
 
 from __future__ import annotations
@@ -31,7 +32,10 @@ def time_once(python: Path, env: dict[str, str]) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=100)
+    parser.add_argument("--update-results", action="store_true", help=f"write {RESULTS.relative_to(REPO)} (else print only)")
     args = parser.parse_args()
+    if args.runs < 1:
+        parser.error(f"--runs must be a positive integer, got {args.runs}")
     env = {key: value for key, value in os.environ.items() if key not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPATH")}
     with tempfile.TemporaryDirectory() as tmp:
         venv = Path(tmp) / "venv"
@@ -67,8 +71,10 @@ def main() -> None:
         "The machine may have been shared with other jobs; the runs are interleaved so both see the same load.",
         "",
     ]
-    RESULTS.write_text("\n".join(lines))
     print("\n".join(lines))
+    if args.update_results:
+        RESULTS.write_text("\n".join(lines))
+        print(f"wrote {RESULTS}")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ The medians over repeats of the per-repeat ratios against PPO are reported, and 
 One torch thread, one process. A second table varies the number of env copies of CappedPPO at the same 5000 env
 steps per update (the paper's code uses 1; the shipped YAML 10).
 
-    python -m benchmarks.throughput            # writes benchmarks/results/throughput.md
+    python -m benchmarks.throughput                    # prints the tables
+    python -m benchmarks.throughput --update-results   # and writes benchmarks/results/throughput.md
 """
 
 from __future__ import annotations
@@ -80,8 +81,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--updates", type=int, default=3, help="PPO updates (of 5000 env steps) per run")
     parser.add_argument("--n-envs", type=int, nargs="+", default=[1, 10, 50], help="env copies for the second table")
-    parser.add_argument("--output", type=Path, default=RESULTS)
+    parser.add_argument("--output", type=Path, default=None, help="write the tables to this file (else print only)")
+    parser.add_argument("--update-results", action="store_true", help="write benchmarks/results/throughput.md")
     args = parser.parse_args()
+    if args.output is None and args.update_results:
+        args.output = RESULTS
     torch.set_num_threads(1)
     settings = paper_settings()
     per_update = settings["n_envs"] * settings["n_steps"]
@@ -141,9 +145,11 @@ def main() -> None:
         "The machine may have been shared with other jobs: compare ratios, not absolute numbers.",
         "",
     ]
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text("\n".join(lines))
     print("\n".join(lines))
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text("\n".join(lines))
+        print(f"wrote {args.output}")
 
 
 if __name__ == "__main__":

@@ -12,9 +12,9 @@
 
 Each (study, variant, seed) is an RL Zoo training run under ``--runs-dir`` (skipped when its model exists). The
 table gives the CVaR_α of the training episodes (uncapped, from the Monitor files) ending in each tenth of the
-budget, and is written to ``benchmarks/results/variants.md``.
+budget, and is printed (and written to ``benchmarks/results/variants.md`` with ``--update-results``).
 
-    python -m benchmarks.variants --seeds 0 1 2
+    python -m benchmarks.variants --seeds 0 1 2 --update-results
 """
 
 from __future__ import annotations
@@ -138,7 +138,8 @@ def main() -> None:
     parser.add_argument("--runs-dir", type=Path, default=Path("benchmarks/runs/variants"))
     parser.add_argument("--studies", nargs="+", default=list(STUDIES), choices=list(STUDIES))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--existing-only", action="store_true", help="write the table from finished runs, train none")
+    parser.add_argument("--existing-only", action="store_true", help="make the table from finished runs, train none")
+    parser.add_argument("--update-results", action="store_true", help="write benchmarks/results/variants.md (else print only)")
     args = parser.parse_args()
     lines = [
         "# Small studies beside the paper's grid",
@@ -173,7 +174,10 @@ def main() -> None:
                 speed_cell = f"{speed:.0f}" if np.isfinite(speed) else "not timed"
                 lines.append(f"| {variant.name} | {seed} | {cells} | {values[-1]:.1f} | {optimal} | {speed_cell} |")
                 print(lines[-1], flush=True)
-    RESULTS.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    if args.update_results:
+        RESULTS.write_text("\n".join(lines) + "\n")
+        print(f"wrote {RESULTS}")
 
 
 if __name__ == "__main__":

@@ -123,6 +123,10 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     if getattr(original, "_sb3_cvar_patched", False):
         return
 
+    # Evaluation during training by CVaR (best_model.zip = best CVaR_α) for this package's algorithms.
+    from sb3_cvar.zoo_eval import patch_create_callbacks
+
+    patch_create_callbacks(manager, ZOO_ALGOS)
     signature = inspect.signature(original)
 
     @functools.wraps(original)
@@ -171,4 +175,11 @@ def register_with_zoo(when_imported: WhenImported | None = None) -> None:
 
     for name, algo_class in {**ZOO_ALGOS, **CONTRIB_ZOO_ALGOS}.items():
         ALGOS.setdefault(name, algo_class)
+    # enjoy / record_video: CVaR of the episodes run, and a saved model when the run stopped before its final one.
+    import rl_zoo3
+    import rl_zoo3.utils
+
+    from sb3_cvar.zoo_enjoy import patch_enjoy
+
+    patch_enjoy(rl_zoo3.utils, rl_zoo3, ZOO_ALGOS)
     (when_imported or _import_now)("rl_zoo3.exp_manager", _patch_experiment_manager)
