@@ -1,4 +1,4 @@
-"""RL Zoo integration: algorithm names, default hyperparameter files, and a clear refusal of ``-optimize``.
+"""RL Zoo integration: algorithm names, default hyperparameter files, and ``-optimize`` for CVaR (:mod:`sb3_cvar.tuning`).
 
 :func:`register_with_zoo` runs automatically when ``rl_zoo3`` is imported, so that
 ``python -m rl_zoo3.train --algo capped_ppo --env CappedBetting-v0`` works with no extra flags. The import
@@ -123,6 +123,10 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     if getattr(original, "_sb3_cvar_patched", False):
         return
 
+    # -optimize with the CVaR objective (sb3_cvar.tuning: samplers, trial callback), imported with the zoo's manager.
+    from sb3_cvar import tuning
+
+    tuning.patch_experiment_manager(module)
     # Evaluation during training by CVaR (best_model.zip = best CVaR_α) for this package's algorithms.
     from sb3_cvar.zoo_eval import patch_create_callbacks
 
@@ -133,10 +137,10 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         bound = signature.bind(self, *args, **kwargs)
         algo, env_id = bound.arguments["algo"], bound.arguments["env_id"]
-        if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters"):
+        if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters") and algo not in tuning.SEARCH_SPACES:
             raise ValueError(
-                f"RL Zoo's -optimize maximises the *mean* evaluation reward, not CVaR, so sb3-cvar does not support it "
-                f"for --algo {algo}; tune {algo} with your own objective (e.g. sb3_cvar.cvar of evaluation returns)"
+                f"RL Zoo's -optimize has no CVaR search space for --algo {algo}; sb3-cvar tunes "
+                f"{', '.join(sorted(tuning.SEARCH_SPACES))} for CVaR (sb3_cvar.tuning)"
             )
         if bound.arguments.get("config") is None:
             check_default_config(algo, env_id)
@@ -168,7 +172,7 @@ def register_with_zoo(when_imported: WhenImported | None = None) -> None:
     ``when_imported``); call it yourself only if the ``.pth`` hook is switched off.
 
     :param when_imported: How to patch ``rl_zoo3.exp_manager.ExperimentManager`` (the hyperparameter files and
-        the ``-optimize`` refusal): a function ``(module_name, callback)`` that calls ``callback(module)`` once the
+        ``-optimize`` for CVaR): a function ``(module_name, callback)`` that calls ``callback(module)`` once the
         module is imported. ``None``: import ``rl_zoo3.exp_manager`` now and patch it.
     """
     from rl_zoo3.utils import ALGOS

@@ -63,11 +63,12 @@ def test_ppo_finds_the_expected_value_row(tmp_path: Path) -> None:
     assert "cvar_alpha" not in config
 
 
-def test_optimize_fails_with_a_clear_message(tmp_path: Path) -> None:
-    args = train_args("capped_ppo", "CappedBetting-v0", 256, [], "-optimize", "--n-trials", "1")
+def test_optimize_without_a_cvar_search_space_fails_with_a_clear_message(tmp_path: Path) -> None:
+    # capped_ppo, cvar_ppo, cvar_pg and their masked variants tune for CVaR (tests/test_tuning.py); MIX has no space.
+    args = train_args("mix_cvar_pg", "CappedBetting-v0", 256, [], "-optimize", "--n-trials", "1")
     result = run(args, tmp_path, check=False)
     assert result.returncode != 0
-    assert "-optimize maximises the *mean* evaluation reward, not CVaR" in result.stderr
+    assert "-optimize has no CVaR search space for --algo mix_cvar_pg" in result.stderr
 
 
 def test_zoo_algos_are_available_from_the_console_script_module(tmp_path: Path) -> None:
