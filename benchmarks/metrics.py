@@ -95,6 +95,7 @@ __all__ = [
     "exact_optimum",
     "guard_route_cvar_bound",
     "main",
+    "merge_rows",
     "plot_env",
     "reach_threshold",
     "read_monitor",
@@ -107,6 +108,26 @@ __all__ = [
 ]
 
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
+
+#: The columns that name a run in ``summary.csv`` and ``curves.csv``.
+RUN_KEY = ["env", "algo", "variant", "seed"]
+
+
+def merge_rows(committed: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
+    """
+    The committed rows with those of re-run runs replaced by the new ones (a run is named by ``RUN_KEY``).
+
+    :param committed: Rows read from the committed CSV.
+    :param new: Rows of the runs on disk.
+    :return: The merged rows, sorted by ``RUN_KEY`` (and ``update`` for curves).
+    """
+    if new.empty:
+        return committed
+    new_keys = set(map(tuple, new[RUN_KEY].astype(str).to_numpy()))
+    kept = committed[[tuple(key) not in new_keys for key in committed[RUN_KEY].astype(str).to_numpy()]]
+    merged = pd.concat([kept, new[committed.columns.intersection(new.columns)]], ignore_index=True)
+    order = [*RUN_KEY, "update"] if "update" in merged.columns else RUN_KEY
+    return merged.sort_values(order, ignore_index=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -128,9 +149,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="rebuild aggregates, figures and RESULTS.md from the committed results/summary.csv and curves.csv "
         "(no runs needed, e.g. in a fresh clone)",
     )
+    parser.add_argument(
+        "--merge",
+        action="store_true",
+        help="add the runs under --runs-dir to the committed results/summary.csv and curves.csv, replacing the rows "
+        "of the same (env, algo, variant, seed): a session with only its own runs on disk keeps the earlier ones",
+    )
     args = parser.parse_args(argv)
     args.results_dir.mkdir(parents=True, exist_ok=True)
-    if args.from_results:
+    if args.merge:
+        new_summary, new_curves = collect(args.runs_dir, args.include_unfinished)
+        summary = merge_rows(pd.read_csv(args.results_dir / "summary.csv"), new_summary)
+        curves = merge_rows(pd.read_csv(args.results_dir / "curves.csv"), new_curves)
+        runs = discover(args.runs_dir)
+        summary.to_csv(args.results_dir / "summary.csv", index=False)
+        curves.to_csv(args.results_dir / "curves.csv", index=False, float_format="%.6g")
+    elif args.from_results:
         summary = pd.read_csv(args.results_dir / "summary.csv")
         curves = pd.read_csv(args.results_dir / "curves.csv")
         runs: list[RunLogs] = []

@@ -289,3 +289,16 @@ def test_results_md_can_be_rebuilt_from_the_committed_csvs_alone(tmp_path: Path,
     table = [line for line in first.splitlines() if line.startswith("| CappedBetting-v0 |")]
     assert table and table == [line for line in second.splitlines() if line.startswith("| CappedBetting-v0 |")]
     assert (results / "CappedBetting-v0_algorithms.png").is_file()
+
+
+def test_merge_rows_replaces_rerun_runs_and_keeps_the_rest() -> None:
+    from benchmarks.metrics import merge_rows
+
+    committed = pd.DataFrame({"env": ["E", "E", "F"], "algo": ["a", "a", "a"], "variant": ["default"] * 3,
+                              "seed": [0, 1, 0], "last10_batch_cvar": [1.0, 2.0, 3.0]})  # fmt: skip
+    new = pd.DataFrame({"env": ["E", "E"], "algo": ["a", "a"], "variant": ["default"] * 2, "seed": [1, 2],
+                        "last10_batch_cvar": [20.0, 30.0], "extra": [0, 0]})  # fmt: skip
+    merged = merge_rows(committed, new)
+    assert list(merged.columns) == list(committed.columns)
+    assert merged.set_index(["env", "seed"])["last10_batch_cvar"].to_dict() == {
+        ("E", 0): 1.0, ("E", 1): 20.0, ("E", 2): 30.0, ("F", 0): 3.0}  # fmt: skip
