@@ -31,6 +31,7 @@ import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -120,6 +121,93 @@ def study_tables(study_dir: Path = STUDY_DIR) -> tuple[pd.DataFrame, pd.DataFram
     return pd.concat(summaries, ignore_index=True), pd.concat(curves, ignore_index=True)
 
 
+def sb3_log_rows(path: Path) -> list[dict[str, float]]:
+    """
+    The SB3 logger tables a run printed (RL Zoo's ``verbose=1`` stdout, kept by ``run_grid`` as ``train.log``).
+
+    :param path: The ``train.log`` file.
+    :return: One dict per printed table (key -> value), in order; only tables with ``time/total_timesteps``.
+    """
+    rows: list[dict[str, float]] = []
+    current: dict[str, float] = {}
+    for line in path.read_text().splitlines():
+        if line.startswith("---"):  # a table's border: the end of one table (or the start of the next)
+            if "total_timesteps" in current:
+                rows.append(current)
+            current = {}
+            continue
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[1]:
+            try:
+                current[cells[0]] = float(cells[1])
+            except ValueError:  # a section header such as "rollout/" has no number
+                continue
+    return rows
+
+
+def collapses(study_dir: Path = STUDY_DIR, env: str = "CappedGuardedMazeDiscrete-v0") -> pd.DataFrame:
+    """
+    Runs that reached the optimal route and lost it, and what the update before the loss looked like.
+
+    A run *holds the route* once three consecutive updates have batch CVaR >= the env's target; it *loses* it at the
+    first later update with batch CVaR below −20 (it *recovers* if its last 10 updates still average >= the target).
+    For the update that produced the losing policy (the one before): its mean approximate KL against the largest of
+    the 10 updates before it, its policy entropy and the cap.
+
+    :param study_dir: Root of the study's runs.
+    :param env: Env id (its ``TARGETS`` threshold is used).
+    :return: One row per run: arm, algo, seed, where it held and lost the route, recovery, KL, entropy, cap.
+    """
+    threshold = TARGETS[env][0]
+    rows = []
+    for log in sorted(study_dir.glob(f"*/{env}/*/*/seed_*/train.log")):
+        arm, algo, seed = log.parts[-6], log.parts[-4], int(log.parts[-2].removeprefix("seed_"))
+        if not (log.parent / "done.json").is_file():
+            continue
+        table = [row for row in sb3_log_rows(log) if "cvar" in row]
+        cvars = [row["cvar"] for row in table]
+        held = next((i for i in range(2, len(cvars)) if min(cvars[i - 2 : i + 1]) >= threshold), None)
+        lost = None if held is None else next((i for i in range(held, len(cvars)) if cvars[i] < -20), None)
+        row: dict[str, Any] = {"arm": arm, "algo": algo, "seed": seed, "held_at_steps": math.nan,
+                               "lost_at_steps": math.nan, "kl_before_loss": math.nan, "max_kl_earlier": math.nan,
+                               "recovered": bool(len(cvars) >= 10 and sum(cvars[-10:]) / 10 >= threshold),
+                               "entropy_before_loss": math.nan, "cap_before_loss": math.nan}  # fmt: skip
+        if held is not None:
+            row["held_at_steps"] = table[held]["total_timesteps"]
+        if lost is not None and lost >= 1:
+            before = table[lost - 1]
+            earlier = [r["approx_kl"] for r in table[max(0, lost - 11) : lost - 1] if "approx_kl" in r]
+            row.update(
+                lost_at_steps=table[lost]["total_timesteps"],
+                kl_before_loss=before.get("approx_kl", math.nan),
+                entropy_before_loss=-before.get("entropy_loss", math.nan),
+                cap_before_loss=before.get("cap", math.nan),
+            )
+            row["max_kl_earlier"] = max(earlier) if earlier else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def collapse_markdown(table: pd.DataFrame, env: str = "CappedGuardedMazeDiscrete-v0") -> list[str]:
+    """:return: The collapse table as Markdown lines."""
+    lines = [f"## Where runs lose the optimal route ({env})", "",
+             f"Held: the first update of three in a row at batch CVaR ≥ {TARGETS[env][0]}; lost: the first update after "
+             "that below −20; recovered: its last 10 updates back at the target. For the update before each loss: its "
+             "mean approximate KL (and the largest of the 10 updates before it) and the policy entropy (nats).", "",
+             "| arm | algo | runs | held the route | then lost it | of which recovered | KL before loss (largest of "
+             "the 10 before) | entropy before loss |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for (arm, algo), group in table.groupby(["arm", "algo"], sort=True):
+        held = group["held_at_steps"].notna()
+        lost = group["lost_at_steps"].notna()
+        pairs = zip(group.loc[lost, "kl_before_loss"], group.loc[lost, "max_kl_earlier"], strict=True)
+        kl = ", ".join(f"{k:.4f} ({m:.4f})" for k, m in pairs) or "–"
+        recovered = int((lost & group["recovered"]).sum())
+        entropy = ", ".join(f"{e:.3f}" for e in group.loc[lost, "entropy_before_loss"]) or "–"
+        lines.append(f"| {arm} | {algo} | {len(group)} | {int(held.sum())} | {int(lost.sum())} | {recovered} | {kl} | "
+                     f"{entropy} |")
+    return [*lines, ""]
+
+
 def markdown(summary: pd.DataFrame) -> list[str]:
     """The study's tables: per (env, variant), one row per arm with its seeds' last-10 batch CVaR."""
     lines = ["# Return Capping training study (issue 9)", "", "Generated by `python -m benchmarks.study --table-only "
@@ -182,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if summary.empty:
         print("no finished study runs yet")
         return 1 if failures else 0
-    text = "\n".join(markdown(summary)) + "\n"
+    text = "\n".join(markdown(summary) + collapse_markdown(collapses())) + "\n"
     print(text)
     if args.update_results:
         columns = ["arm", "env", "variant", "algo", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar",
