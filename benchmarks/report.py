@@ -157,7 +157,10 @@ def write_results_md(
     if study.is_file():
         # The study's own generated tables (per env, which seeds reach which threshold), under one heading.
         body = study.read_text().splitlines()[1:]
-        lines += ["", "## Training study (issue 9)", *[f"#{line}" if line.startswith("## ") else line for line in body]]
+        findings = path.parent / "study_findings.md"  # the one hand-written part: what the tables mean
+        notes = findings.read_text().splitlines() if findings.is_file() else []
+        lines += ["", "## Training study (issue 9)", "", *notes]
+        lines += [f"#{line}" if line.startswith("## ") else line for line in body]
     lines += [
         "",
         "## Related studies",

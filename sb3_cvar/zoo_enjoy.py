@@ -4,8 +4,8 @@
 package's algorithms, :func:`patch_enjoy` makes it also print, when it closes its env, the CVaR_α, VaR_α and mean
 of the episodes it ran (α from the run's ``config.yml``, i.e. its row's ``cvar_alpha``), and the exact optimum
 where :mod:`sb3_cvar.exact` has one. And when the run has no final model (stopped before the zoo saved it), the
-newest model the run did save is loaded instead (a ``--save-freq`` checkpoint ``rl_model_*_steps.zip`` or the
-best-CVaR ``best_model.zip``), with a line saying which.
+latest model the run did save is loaded instead (its last ``--save-freq`` checkpoint ``rl_model_*_steps.zip``, else
+the best-CVaR ``best_model.zip``), with a line saying which.
 
 Both work by wrapping two functions of ``rl_zoo3.utils`` that ``enjoy`` imports by name after the zoo's package
 is loaded (``get_model_path``, ``create_test_env``), so they act on the literal ``python -m rl_zoo3.enjoy``.
@@ -39,14 +39,22 @@ _LAST_MODEL: dict[str, Any] = {}
 
 def find_saved_model(log_path: str) -> str | None:
     """
-    The newest model a run saved besides its final one: ``rl_model_*_steps.zip`` checkpoints and ``best_model.zip``.
+    The model a stopped run leaves besides its final one: its latest ``rl_model_*_steps.zip`` checkpoint (the most
+    steps: the training state closest to the stop), else its best-CVaR ``best_model.zip``. Chosen by step count, not
+    file times: at the step of a checkpoint the evaluation may write ``best_model.zip`` a moment later.
 
     :param log_path: The run folder (e.g. ``logs/capped_ppo/CappedBetting-v0_1``).
-    :return: The path of the most recently written one, or ``None`` if there is none.
+    :return: The path of that model, or ``None`` if there is none.
     """
-    candidates = [*glob.glob(os.path.join(log_path, "rl_model_*_steps.zip")), os.path.join(log_path, "best_model.zip")]
-    existing = [path for path in candidates if os.path.isfile(path)]
-    return max(existing, key=os.path.getmtime) if existing else None
+    checkpoints = []
+    for path in glob.glob(os.path.join(log_path, "rl_model_*_steps.zip")):
+        steps = os.path.basename(path)[len("rl_model_") : -len("_steps.zip")]
+        if steps.isdigit():
+            checkpoints.append((int(steps), path))
+    if checkpoints:
+        return max(checkpoints)[1]
+    best = os.path.join(log_path, "best_model.zip")
+    return best if os.path.isfile(best) else None
 
 
 def exact_optimum(env_id: str, alpha: float, env_kwargs: dict[str, Any] | None) -> Any | None:
@@ -187,7 +195,7 @@ def _wrap_get_model_path(original: Callable[..., tuple[str, str, str]], cvar_alg
                 ) from None
             kind = "the best-CVaR evaluation model" if saved.endswith("best_model.zip") else "a --save-freq checkpoint"
             print(
-                f"No final model {os.path.join(log_path, f'{env_name}.zip')} (the run stopped early?): loading the newest "
+                f"No final model {os.path.join(log_path, f'{env_name}.zip')} (the run stopped early?): loading the latest "
                 f"model the run saved, {saved} ({kind}; --load-best or --load-last-checkpoint choose one)"
             )
             result = (f"{os.path.basename(saved)[:-4]}-{algo}-{env_name}", saved, log_path)

@@ -112,7 +112,7 @@ def _touch(path: Path, mtime: float) -> None:
     os.utime(path, (mtime, mtime))
 
 
-def test_enjoy_loads_the_newest_saved_model_when_the_final_one_is_missing(tmp_path: Path, capsys) -> None:
+def test_enjoy_loads_the_latest_checkpoint_when_the_final_one_is_missing(tmp_path: Path, capsys) -> None:
     get_model_path = rl_zoo3.utils.get_model_path
     assert getattr(get_model_path, "_sb3_cvar_patched", False)  # the hook wrapped it when rl_zoo3 was imported
     run = tmp_path / "capped_ppo" / "CappedBetting-v0_1"
@@ -126,7 +126,10 @@ def test_enjoy_loads_the_newest_saved_model_when_the_final_one_is_missing(tmp_pa
     _, path, log_path = get_model_path(0, str(tmp_path), "capped_ppo", "CappedBetting-v0")
     assert path == str(run / "rl_model_2000_steps.zip") and log_path == str(run)
     assert "No final model" in capsys.readouterr().out
-    os.utime(run / "best_model.zip", (4000, 4000))
+    os.utime(run / "best_model.zip", (4000, 4000))  # written later, at the same step: the checkpoint still wins
+    assert get_model_path(0, str(tmp_path), "capped_ppo", "CappedBetting-v0")[1] == str(run / "rl_model_2000_steps.zip")
+    for checkpoint in run.glob("rl_model_*_steps.zip"):
+        checkpoint.unlink()
     assert get_model_path(0, str(tmp_path), "capped_ppo", "CappedBetting-v0")[1] == str(run / "best_model.zip")
     _touch(run / "CappedBetting-v0.zip", 0)
     assert get_model_path(0, str(tmp_path), "capped_ppo", "CappedBetting-v0")[1] == str(run / "CappedBetting-v0.zip")
