@@ -221,6 +221,10 @@ def run_one(run: Run, runs_dir: Path, n_timesteps: int | None = None, extra_para
     if lock is None:
         return {"returncode": None, "wall_time_s": 0.0, "skipped": "running in another grid process"}
     try:
+        # Checked again under the lock: another grid process may have finished this run since this grid listed it
+        # as to do (two grids over overlapping runs), and training would delete its results.
+        if is_done(run, runs_dir):
+            return {"returncode": None, "wall_time_s": 0.0, "skipped": "finished by another grid process"}
         return _train(run, directory, runs_dir, n_timesteps, extra_params)
     finally:
         lock.unlink(missing_ok=True)

@@ -302,3 +302,14 @@ def test_merge_rows_replaces_rerun_runs_and_keeps_the_rest() -> None:
     assert list(merged.columns) == list(committed.columns)
     assert merged.set_index(["env", "seed"])["last10_batch_cvar"].to_dict() == {
         ("E", 0): 1.0, ("E", 1): 20.0, ("E", 2): 30.0, ("F", 0): 3.0}  # fmt: skip
+
+
+def test_run_one_leaves_a_run_another_grid_finished_alone(tmp_path: Path) -> None:
+    run = run_grid.Run("CappedBetting-v0", "capped_ppo", 0)
+    directory = run.directory(tmp_path)
+    directory.mkdir(parents=True)
+    (directory / run_grid.DONE_MARKER).write_text(json.dumps({"returncode": 0}))
+    (directory / "result.txt").write_text("kept")
+    record = run_grid.run_one(run, tmp_path)
+    assert record["skipped"] == "finished by another grid process"
+    assert (directory / "result.txt").read_text() == "kept"
