@@ -171,6 +171,8 @@ def write_results_md(
         "- `results/study.md` (`python -m benchmarks.study`): the training study of issue 9, one option of",
         "  `sb3_cvar.common.training` at a time on Return Capping (section above); `results/betting_gap.md`",
         "  (`python -m benchmarks.betting_gap`): the betting game's gap to the exact optimum, per seed.",
+        "- `results/tuning.md` (`python -m benchmarks.tuning`): RL Zoo `-optimize` for CVaR_0.2 on the betting game",
+        "  (CappedPPO, 100k steps per trial), the best trial's exact CVaR against the shipped YAML row's, per seed.",
         "- `results/throughput.md` (`python -m benchmarks.throughput`): CappedPPO and CVaRPPO against SB3 PPO at the",
         "  betting game's paper settings, and CappedPPO with 1 / 10 / 50 env copies at the same 5000 steps per update.",
         "- The masked algorithms (`maskable_*`, `ppo_mask`) are the paper's methods with sb3-contrib's invalid-action",
