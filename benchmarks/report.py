@@ -161,6 +161,11 @@ def write_results_md(
         notes = findings.read_text().splitlines() if findings.is_file() else []
         lines += ["", "## Training study (issue 9)", "", *notes]
         lines += [f"#{line}" if line.startswith("## ") else line for line in body]
+    tuning = path.parent / "results" / "tuning.md"
+    if tuning.is_file():  # the CVaR tuning run's own generated table (python -m benchmarks.tuning)
+        body = tuning.read_text().splitlines()[1:]
+        lines += ["", "## CVaR tuning with RL Zoo's -optimize (issue 12)", *[f"#{line}" if line.startswith("## ") else line
+                                                                            for line in body]]  # fmt: skip
     lines += [
         "",
         "## Related studies",
