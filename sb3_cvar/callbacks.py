@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, 
 
 from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import check_alpha, cvar, var
-from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitVecEnv, check_episode_step_limit
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
 __all__ = ["CVaREvalCallback", "evaluate_returns"]  # evaluate_returns: re-exported from sb3_cvar.common.evaluation
 
@@ -200,13 +200,11 @@ class CVaREvalCallback(BaseCallback):
         assert isinstance(self.eval_env, VecEnv), "the callback is not initialised (call init_callback(model) first)"
         if unwrap_vec_normalize(self.eval_env) is not None:
             sync_envs_normalization(self.training_env, self.eval_env)
-        limited = EpisodeStepLimitVecEnv(
-            self.eval_env,
-            self.episode_step_limit,
-            f"CVaREvalCallback at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)",
-            "CVaREvalCallback's episode_step_limit",
-        )
-        returns, lengths = evaluate_returns(self.model, limited, self.n_eval_episodes, self.deterministic)
+        what = f"CVaREvalCallback at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)"
+        returns, lengths = evaluate_returns(
+            self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
+            self.episode_step_limit, what, "CVaREvalCallback's episode_step_limit",
+        )  # fmt: skip
         values = {"eval/mean": float(np.mean(returns))}
         cvars = [cvar(returns, alpha) for alpha in self.alphas]
         vars_ = [var(returns, alpha) for alpha in self.alphas]

@@ -39,7 +39,7 @@ from torch import nn
 from sb3_cvar.common.capping import MIN_CAP_ESTIMATES
 from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import check_alpha, cvar, var
-from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitVecEnv
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT
 
 __all__ = [
     "HYPERPARAMS_CONVERTER",
@@ -478,13 +478,11 @@ class CVaRTrialEvalCallback(_zoo_trial_eval_callback()):  # type: ignore[misc]
         assert self.alpha is not None, "the callback is not initialised"
         if unwrap_vec_normalize(self.eval_env) is not None:
             sync_envs_normalization(self.training_env, self.eval_env)
-        env = EpisodeStepLimitVecEnv(
-            self.eval_env,
-            self.episode_step_limit,
-            f"trial {self.trial.number} evaluation at num_timesteps={self.num_timesteps}",
-            "CVaRTrialEvalCallback's episode_step_limit",
-        )
-        returns, lengths = evaluate_returns(self.model, env, self.n_eval_episodes, self.deterministic)
+        what = f"trial {self.trial.number} evaluation at num_timesteps={self.num_timesteps}"
+        returns, lengths = evaluate_returns(
+            self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
+            self.episode_step_limit, what, "CVaRTrialEvalCallback's episode_step_limit",
+        )  # fmt: skip
         value, value_at_risk, mean = cvar(returns, self.alpha), var(returns, self.alpha), float(np.mean(returns))
         self.last_mean_reward, self.last_var, self.last_mean = value, value_at_risk, mean
         self.evaluations_cvar.append(value)

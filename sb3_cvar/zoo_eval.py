@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
 from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import check_alpha, cvar, var
-from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitVecEnv, check_episode_step_limit
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
 __all__ = [
     "EVAL_ALPHA_ENV_VAR",
@@ -177,13 +177,11 @@ class CVaRBestModelEvalCallback(EvalCallback):
                 raise AssertionError(
                     "Training and eval env are not wrapped the same way (CVaRBestModelEvalCallback syncs VecNormalize)"
                 ) from error
-        limited = EpisodeStepLimitVecEnv(
-            self.eval_env,
-            self.episode_step_limit,
-            f"RL Zoo's CVaR evaluation at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)",
-            "CVaRBestModelEvalCallback's episode_step_limit",
-        )
-        returns, lengths = evaluate_returns(self.model, limited, self.n_eval_episodes, self.deterministic)
+        what = f"RL Zoo's CVaR evaluation at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)"
+        returns, lengths = evaluate_returns(
+            self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
+            self.episode_step_limit, what, "CVaRBestModelEvalCallback's episode_step_limit",
+        )  # fmt: skip
         cvar_value, var_value, mean = cvar(returns, self.alpha), var(returns, self.alpha), float(np.mean(returns))
         self.evaluations_timesteps.append(self.num_timesteps)
         self.evaluations_results.append(returns.tolist())

@@ -12,10 +12,20 @@ from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
+from sb3_cvar.common.wrappers import EpisodeStepLimitVecEnv
+
 __all__ = ["evaluate_returns"]
 
 
-def evaluate_returns(model: Any, env: VecEnv, n_episodes: int, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def evaluate_returns(
+    model: Any,
+    env: VecEnv,
+    n_episodes: int,
+    deterministic: bool = False,
+    episode_step_limit: int | None = None,
+    what: str = "evaluate_returns",
+    limit_parameter: str = "episode_step_limit",
+) -> tuple[np.ndarray, np.ndarray]:
     """
     Run ``n_episodes`` whole episodes of ``model``'s policy on a vectorised env and return their raw returns.
 
@@ -28,10 +38,18 @@ def evaluate_returns(model: Any, env: VecEnv, n_episodes: int, deterministic: bo
     :param env: The vectorised evaluation env.
     :param n_episodes: Number of episodes (positive).
     :param deterministic: Use the deterministic (mode) action instead of sampling from the policy.
+    :param episode_step_limit: An episode that runs this many steps without ending raises
+        :class:`~sb3_cvar.common.wrappers.EpisodeStepLimitError` instead of the loop waiting forever on an env whose
+        episodes never end; ``None``: no limit.
+    :param what: What is evaluating, for that error's message.
+    :param limit_parameter: The caller's name for ``episode_step_limit``, for that error's message.
     :return: The episode returns and lengths, each of shape ``(n_episodes,)``, in order of completion.
+    :raises EpisodeStepLimitError: If an episode reaches ``episode_step_limit`` steps.
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be positive, got {n_episodes!r}")
+    if episode_step_limit is not None:
+        env = EpisodeStepLimitVecEnv(env, episode_step_limit, what, limit_parameter)
     n_envs = env.num_envs
     targets = np.array([(n_episodes + i) // n_envs for i in range(n_envs)], dtype=np.int64)
     counts = np.zeros(n_envs, dtype=np.int64)

@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_cvar.common.evaluation import evaluate_returns
 from sb3_cvar.common.risk import cvar
-from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, EpisodeStepLimitVecEnv
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT
 
 __all__ = ["PolicyAdapter", "estimate_min_cap"]
 
@@ -68,6 +68,7 @@ def estimate_min_cap(
     :return: The estimate and the number of env steps it took (summed over env copies).
     :raises EpisodeStepLimitError: If an episode reaches ``episode_step_limit`` steps.
     """
-    limited = EpisodeStepLimitVecEnv(env, episode_step_limit, f"min_cap estimate ({n_episodes} episodes)", parameter)
-    returns, lengths = evaluate_returns(PolicyAdapter(policy, env.action_space), limited, n_episodes)
+    what = f"min_cap estimate ({n_episodes} episodes)"
+    returns, lengths = evaluate_returns(PolicyAdapter(policy, env.action_space), env, n_episodes, False,
+                                        episode_step_limit, what, parameter)  # fmt: skip
     return cvar(returns, alpha), int(lengths.sum())
