@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -35,10 +36,12 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.logs import RunLogs, discover
 from benchmarks.metrics import collect, t_interval
-from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one
+from benchmarks.run_grid import DEFAULT_RUNS_DIR, REPO_ROOT, Run, is_done, run_one, yaml_rows
+from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
-__all__ = ["ARMS", "TARGETS", "main", "study_tables"]
+__all__ = ["ARMS", "SB3_TRAINING", "TARGETS", "arm_params", "config_mismatch", "main", "promote", "study_tables"]
 
 STUDY_DIR = REPO_ROOT / "benchmarks" / "runs" / "study"
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
@@ -56,9 +59,29 @@ _ORTHO_OFF = (
     'optimizer_kwargs=dict(fused=True))"'
 )
 
-#: Arm name -> (description, RL Zoo ``-params`` items on top of the YAML row).
+#: The algorithms with :mod:`sb3_cvar.common.training`'s options (the arms set them).
+TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
+_ORTHO_ON = (
+    'policy_kwargs:"dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, '
+    'optimizer_kwargs=dict(fused=True))"'
+)
+#: Every arm starts from SB3's PPO training (these ``-params`` items come first, so an arm's own items override
+#: them): the arms then mean the same whatever training options a shipped YAML row carries.
+SB3_TRAINING: tuple[str, ...] = (
+    "reward_scale:1.0",
+    "advantage_normalization:'minibatch'",
+    "advantage_std_floor:0.0",
+    "recompute_advantages:False",
+    "value_loss:'mse'",
+    "vf_coef:0.5",
+    "minibatch_sampling:'permutation'",
+    "target_kl:None",
+    _ORTHO_ON,
+)
+
+#: Arm name -> (description, RL Zoo ``-params`` items on top of the YAML row and :data:`SB3_TRAINING`).
 ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "sb3_default": ("the shipped YAML row (SB3's PPO defaults)", ()),
+    "sb3_default": ("the YAML row's env settings with SB3's PPO training", ()),
     "reward_scale": ("rewards / 256 for learning (1)", ("reward_scale:0.00390625",)),
     "rollout_norm": ("advantages standardised over the rollout (2)", ("advantage_normalization:'rollout'",)),
     "no_adv_norm": ("no advantage standardisation", ("advantage_normalization:'none'",)),
@@ -78,18 +101,51 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # Added after seed 0 of the floor arms: the collapses come in one update whose mean KL is 3-40x the usual.
     "target_kl": ("SB3's KL early stopping, target_kl 0.02", ("target_kl:0.02",)),
     "target_kl_lin_lr": ("target_kl 0.02 + linear learning-rate decay", ("target_kl:0.02", "learning_rate:'lin_1e-3'")),
-    "reference_floor_kl": ("(1)-(6), std floor 1, target_kl 0.02", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
-                                                                     "target_kl:0.02")),
+    "reference_floor_kl": (
+        "(1)-(6), std floor 1, target_kl 0.02",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02"),
+    ),
     # Added after reference_floor_kl's 5 seeds: its 2 failures never found the guard-avoiding route (entropy gone).
-    "rfk_ent_0.003": ("reference_floor_kl, ent_coef 0.003", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
-                                                         "target_kl:0.02", "ent_coef:0.003")),
+    "rfk_ent_0.003": (
+        "reference_floor_kl, ent_coef 0.003",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "ent_coef:0.003"),
+    ),
     # Added after reference_floor_kl's first betting seeds: final cap 55 against the optimal VaR 34.3.
-    "rfk_eta_0.05": ("reference_floor_kl, cap step η 0.05", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
-                                                          "target_kl:0.02", "cap_eta:0.05")),
-    "rfk_eta_0.05_lin_lr": ("reference_floor_kl, η 0.05, linear lr decay", (*_REFERENCE, _ORTHO_OFF,
-                            "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:0.05", "learning_rate:'lin_1e-3'")),
-    "rfk_ent_0.01": ("reference_floor_kl, ent_coef 0.01", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
-                                                       "target_kl:0.02", "ent_coef:0.01")),
+    "rfk_eta_0.05": (
+        "reference_floor_kl, cap step η 0.05",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:0.05"),
+    ),
+    "rfk_eta_0.05_lin_lr": (
+        "reference_floor_kl, η 0.05, linear lr decay",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:0.05", "learning_rate:'lin_1e-3'"),
+    ),
+    "rfk_ent_0.01": (
+        "reference_floor_kl, ent_coef 0.01",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "ent_coef:0.01"),
+    ),
+    # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
+    # Added in the third session for the betting game: RL Zoo -optimize's best trial (13, results/tuning.md), whose
+    # values come from sb3_cvar.tuning.convert_cvar_params on the committed journal; tuned at 100k steps, run at 1M.
+    "tuned_13": (
+        "the CVaR tuning run's best trial (13)",
+        (
+            "learning_rate:0.0002746997780142023",
+            "ent_coef:0.0038162220256912315",
+            "clip_range:0.1",
+            "n_epochs:5",
+            "max_grad_norm:1.5072755406130507",
+            "cap_eta:0.03641476696525574",
+            "n_steps:32",
+            "batch_size:512",
+            "gamma:0.9995938559869292",
+            "gae_lambda:0.9873584261407926",
+            'policy_kwargs:"dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"',
+        ),
+    ),
+    "rfk_lin_lr": (
+        "reference_floor_kl, linear lr decay",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "learning_rate:'lin_1e-3'"),
+    ),
 }
 
 #: Per env: (threshold a seed's last-10 batch CVaR must reach, what it means).
@@ -100,6 +156,79 @@ TARGETS: dict[str, tuple[float, str]] = {
     "CappedGuardedMaze-v0": (-7.0, "≥ −7 (guard-avoiding, the paper's figure)"),
     "CappedLunarLander-v0": (200.0, "≥ 200"),
 }
+
+
+def arm_params(arm: str) -> tuple[str, ...]:
+    """
+    :param arm: A key of :data:`ARMS`.
+    :return: The RL Zoo ``-params`` items of the arm's runs: :data:`SB3_TRAINING`, then the arm's own items.
+    """
+    return (*SB3_TRAINING, *ARMS[arm][1])
+
+
+#: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
+_IMPLICIT = {**TRAINING_OPTION_DEFAULTS, "vf_coef": 0.5, "target_kl": None}
+
+
+def _normalised(config: dict) -> dict:
+    """A config with the implicit defaults made explicit (strings compared without spacing differences)."""
+    merged = {**_IMPLICIT, **config}
+    return {key: " ".join(value.split()) if isinstance(value, str) else value for key, value in merged.items()}
+
+
+def config_mismatch(run: RunLogs, row: dict) -> dict[str, tuple[Any, Any]]:
+    """
+    Where a finished run's resolved hyperparameters (its ``config.yml``) differ from a YAML row.
+
+    :param run: The run.
+    :param row: The YAML row (``hyperparams/<algo>.yml[env]``).
+    :return: ``{key: (run's value, row's value)}``; empty when the run is a run of that row.
+    """
+    have, want = _normalised(run.config()), _normalised(row)
+    return {key: (have.get(key), want.get(key)) for key in sorted(set(have) | set(want)) if have.get(key) != want.get(key)}
+
+
+def promote(
+    arm: str,
+    envs: Sequence[str],
+    algo: str,
+    runs_dir: Path = DEFAULT_RUNS_DIR,
+    study_dir: Path = STUDY_DIR,
+    rows: dict | None = None,
+) -> list[Path]:
+    """
+    Copy an arm's finished runs into the grid's layout once the shipped YAML row carries the arm's settings, so that
+    ``python -m benchmarks.metrics --merge`` counts them as runs of the shipped row. A run whose resolved
+    hyperparameters differ from the row in any key is refused (the differences are printed); a grid run of the same
+    (env, algo, variant, seed) is replaced.
+
+    :param arm: A key of :data:`ARMS`.
+    :param envs: Env ids.
+    :param algo: RL Zoo algorithm name.
+    :param runs_dir: The grid's runs folder.
+    :param study_dir: The study's runs folder (one folder per arm).
+    :param rows: The YAML rows by env id (``None``: this package's ``hyperparams/<algo>.yml``).
+    :return: The grid folders written.
+    """
+    written = []
+    rows = yaml_rows(algo) if rows is None else rows
+    for run in discover(study_dir / arm):
+        if run.env not in envs or run.algo != algo or run.done is None or run.zoo_dir is None:
+            continue
+        if run.env not in rows:
+            print(f"{run.root}: no {run.env} row in hyperparams/{algo}.yml, not promoted")
+            continue
+        mismatch = config_mismatch(run, rows[run.env])
+        if mismatch:
+            print(f"{run.root}: differs from the shipped row, not promoted: {mismatch}")
+            continue
+        target = runs_dir / run.env / run.algo / run.variant / run.root.name
+        if target.exists():
+            print(f"replacing {target}")
+            shutil.rmtree(target)
+        shutil.copytree(run.root, target)
+        written.append(target)
+    return written
 
 
 def _runs(envs: Sequence[str], algo: str, arms: Sequence[str], seeds: Sequence[int], env_kwargs: tuple) -> list:
@@ -203,8 +332,9 @@ def collapse_markdown(table: pd.DataFrame, env: str = "CappedGuardedMazeDiscrete
         kl = ", ".join(f"{k:.4f} ({m:.4f})" for k, m in pairs) or "–"
         recovered = int((lost & group["recovered"]).sum())
         entropy = ", ".join(f"{e:.3f}" for e in group.loc[lost, "entropy_before_loss"]) or "–"
-        lines.append(f"| {arm} | {algo} | {len(group)} | {int(held.sum())} | {int(lost.sum())} | {recovered} | {kl} | "
-                     f"{entropy} |")
+        lines.append(
+            f"| {arm} | {algo} | {len(group)} | {int(held.sum())} | {int(lost.sum())} | {recovered} | {kl} | {entropy} |"
+        )
     return [*lines, ""]
 
 
@@ -247,19 +377,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--table-only", action="store_true", help="train nothing, only summarise the runs on disk")
     parser.add_argument("--update-results", action="store_true", help="write benchmarks/results/study.{csv,md}")
+    parser.add_argument("--promote", metavar="ARM", help="copy ARM's finished runs of --envs/--algo into the grid "
+                        "layout when they match the shipped YAML row (then run benchmarks.metrics --merge)")  # fmt: skip
     args = parser.parse_args(argv)
     arms = list(ARMS) if args.arms == ["all"] else args.arms
+    if args.algo not in TRAINING_ALGOS:
+        parser.error(f"--algo must be one of {list(TRAINING_ALGOS)} (the algorithms with the training options)")
     unknown = [arm for arm in arms if arm not in ARMS]
     if unknown:
         parser.error(f"unknown arms {unknown}; known: {list(ARMS)}")
     env_kwargs = tuple(tuple(item.split(":", 1)) for item in args.env_kwargs)
+    if args.promote:
+        if args.promote not in ARMS:
+            parser.error(f"unknown arm {args.promote!r}; known: {list(ARMS)}")
+        written = promote(args.promote, args.envs, args.algo)
+        print(f"promoted {len(written)} runs" + "".join(f"\n  {path}" for path in written))
+        return 0
     failures = 0
     if not args.table_only:
         todo = [(arm, run) for arm, run in _runs(args.envs, args.algo, arms, args.seeds, env_kwargs)
                 if not is_done(run, STUDY_DIR / arm)]  # fmt: skip
         print(f"study: {len(todo)} runs to do", flush=True)
         with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-            futures = {pool.submit(run_one, run, STUDY_DIR / arm, None, ARMS[arm][1]): (arm, run) for arm, run in todo}
+            futures = {pool.submit(run_one, run, STUDY_DIR / arm, None, arm_params(arm)): (arm, run) for arm, run in todo}
             for future in as_completed(futures):
                 arm, run = futures[future]
                 record = future.result()

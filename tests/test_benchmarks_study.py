@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
-import pandas as pd
+import argparse
+import json
+from pathlib import Path
 
-from benchmarks.study import ARMS, TARGETS, markdown
+import pandas as pd
+import yaml
+from rl_zoo3.utils import StoreDict
+
+from benchmarks.study import ARMS, TARGETS, arm_params, config_mismatch, markdown, promote
 from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
 
@@ -24,6 +30,60 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
 
 def test_arm_params_name_real_constructor_arguments() -> None:
     known = {*TRAINING_OPTION_DEFAULTS, "vf_coef", "policy_kwargs", "learning_rate", "target_kl", "ent_coef", "cap_eta"}
+    known |= {"clip_range", "n_epochs", "max_grad_norm", "n_steps", "batch_size", "gamma", "gae_lambda"}
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item
+
+
+def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None:
+    # RL Zoo's -params parser: later items win, so an arm's own items override SB3_TRAINING, and SB3_TRAINING
+    # overrides a YAML row that ships training options.
+    parser = argparse.ArgumentParser()
+    parser.add_argument("-params", nargs="+", action=StoreDict, default={})
+    plain = parser.parse_args(["-params", *arm_params("sb3_default")]).params
+    assert {key: plain[key] for key in TRAINING_OPTION_DEFAULTS} == TRAINING_OPTION_DEFAULTS
+    assert plain["target_kl"] is None and plain["vf_coef"] == 0.5 and "ortho_init" not in plain["policy_kwargs"]
+    winner = parser.parse_args(["-params", *arm_params("reference_floor_kl")]).params
+    assert winner["advantage_std_floor"] == 1.0 and winner["target_kl"] == 0.02
+    assert "ortho_init=False" in winner["policy_kwargs"]
+
+
+class _Run:
+    """A finished study run as :func:`promote` sees it (RunLogs' fields it reads)."""
+
+    def __init__(self, root: Path, config: dict) -> None:
+        self.root, self._config = root, config
+
+    def config(self) -> dict:
+        return self._config
+
+
+def test_config_mismatch_makes_implicit_defaults_explicit() -> None:
+    row = {"n_steps": 250, "policy_kwargs": "dict(a=1,  b=2)"}
+    run = _Run(Path("x"), {"n_steps": 250, "reward_scale": 1.0, "vf_coef": 0.5, "policy_kwargs": "dict(a=1, b=2)"})
+    assert config_mismatch(run, row) == {}  # type: ignore[arg-type]
+    run = _Run(Path("x"), {"n_steps": 250, "reward_scale": 0.5, "policy_kwargs": "dict(a=1, b=2)"})
+    assert config_mismatch(run, row) == {"reward_scale": (0.5, 1.0)}  # type: ignore[arg-type]
+
+
+def _write_run(root: Path, env: str, algo: str, config: dict) -> None:
+    zoo = root / algo / f"{env}_1" / env
+    zoo.mkdir(parents=True)
+    (zoo / "config.yml").write_text(yaml.dump(config))
+    (root / "done.json").write_text(json.dumps({"returncode": 0}))
+
+
+def test_promote_copies_only_runs_of_the_shipped_row(tmp_path: Path) -> None:
+    env, algo = "CappedGuardedMazeDiscrete-v0", "capped_ppo"
+    row = {"n_steps": 250, "reward_scale": 0.5}
+    study_dir, runs_dir = tmp_path / "study", tmp_path / "runs"
+    _write_run(study_dir / "arm" / env / algo / "default" / "seed_0", env, algo, {"n_steps": 250, "reward_scale": 0.5})
+    _write_run(study_dir / "arm" / env / algo / "default" / "seed_1", env, algo, {"n_steps": 250})
+    stale = runs_dir / env / algo / "default" / "seed_0"
+    stale.mkdir(parents=True)
+    (stale / "old.txt").write_text("old")
+    written = promote("arm", [env], algo, runs_dir=runs_dir, study_dir=study_dir, rows={env: row})
+    assert written == [stale]
+    assert (stale / "done.json").is_file() and not (stale / "old.txt").exists()
+    assert not (runs_dir / env / algo / "default" / "seed_1").exists()
