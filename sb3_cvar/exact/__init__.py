@@ -9,6 +9,9 @@ where, for a fixed ``b``, minimising ``E[(b − R)^+]`` is an ordinary expected-
 exactly by dynamic programming; the maximising ``b`` is the VaR of the resulting policy. The return distribution
 of that policy is then enumerated exactly and its CVaR, VaR and mean are reported (not the DP value).
 
+The same DP at a fixed threshold solves Return Capping's objective at a fixed cap, ``max E[min(R, C)]``
+(:func:`capped_optimum`), since ``min(R, C) = C − (C − R)^+``.
+
 Run ``python -m sb3_cvar.exact`` for the table of optimal values on the paper's settings.
 
 One role per module: :mod:`~sb3_cvar.exact.model` (finite models on the augmented state, shared DP pieces),
@@ -20,15 +23,17 @@ entry points by env id) and :mod:`~sb3_cvar.exact.table` (the printed table). Th
 
 from sb3_cvar.common.risk import distribution_cvar, distribution_var
 from sb3_cvar.exact.distribution import ReturnDistribution
-from sb3_cvar.exact.solution import ExactPolicy, OptimalCVaR
-from sb3_cvar.exact.solve import optimal_cvar, return_distribution
+from sb3_cvar.exact.solution import CappedOptimum, ExactPolicy, OptimalCVaR
+from sb3_cvar.exact.solve import capped_optimum, optimal_cvar, return_distribution
 from sb3_cvar.exact.table import PAPER_SETTINGS, main
 
 __all__ = [
     "PAPER_SETTINGS",
+    "CappedOptimum",
     "ExactPolicy",
     "OptimalCVaR",
     "ReturnDistribution",
+    "capped_optimum",
     "distribution_cvar",
     "distribution_var",
     "main",

@@ -1,7 +1,9 @@
-"""The autonomous vehicle (``CappedAutonomousVehicle-v0``): its finite model and the exact optimal-CVaR programme."""
+"""The autonomous vehicle (``CappedAutonomousVehicle-v0``): its finite model, the exact optimal-CVaR and capped-return
+programmes."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Hashable
 from typing import Any
 
@@ -11,7 +13,7 @@ from sb3_cvar.envs.autonomous_vehicle import MOVES as AV_MOVES
 from sb3_cvar.envs.autonomous_vehicle import AutonomousVehicleEnv
 from sb3_cvar.exact.model import TOL, FiniteModel, Node, Outcome, choose_actions
 
-__all__ = ["AutonomousVehicleModel", "solve_autonomous_vehicle"]
+__all__ = ["AutonomousVehicleModel", "solve_autonomous_vehicle", "solve_capped_autonomous_vehicle"]
 
 
 class AutonomousVehicleModel(FiniteModel):
@@ -76,54 +78,115 @@ def solve_autonomous_vehicle(model: AutonomousVehicleModel, alpha: float) -> tup
     :param alpha: CVaR level in ``(0, 1]``.
     :return: The maximising threshold ``b`` and the optimal action ``act(state, G)``.
     """
-    env = model.env
+    tables = _ShortfallTables(model, 0.0)
+    # Achievable returns are integers in [-worst, top] and the objective is linear between integers.
+    feasible = (tables.betas >= -tables.worst) & (tables.betas <= tables.top)
+    objective = np.where(feasible, tables.betas - tables.shortfall[model.initial] / alpha, -np.inf)
+    j = int(np.flatnonzero(objective >= objective.max() - TOL * (1 + abs(objective.max())))[-1])
+    b = float(tables.betas[j])
+    return b, tables.act(b)
+
+
+def solve_capped_autonomous_vehicle(
+    model: AutonomousVehicleModel, cap: float
+) -> tuple[float, Callable[[Hashable, float], int]]:
+    """
+    ``max E[min(R, cap)]`` over policies, by :func:`solve_autonomous_vehicle`'s DP on the grid ``β ∈ frac(cap) + ℤ``.
+
+    ``min(R, C) = C − (C − R)^+``, so maximising the capped return is minimising the shortfall below ``C``. Returns
+    and Σr are integers, so every β met from the cap lies on that shifted grid. A cap outside ``±(worst + top)``
+    (``worst`` = steps × the largest road cost, ``top`` = the goal reward's size: bounds of every return) is solved at
+    the nearest bound, the same objective up to a constant (``min(R, C) = C`` below it, ``= R`` above it).
+
+    :param model: The autonomous vehicle's model.
+    :param cap: The (finite) cap ``C``.
+    :return: The optimal ``E[min(R, cap)]`` and the optimal action ``act(state, G)``.
+    """
+    worst, top = _return_bounds(model.env)
+    inside = min(max(cap, float(-worst - top)), float(worst + top))
+    tables = _ShortfallTables(model, inside - math.floor(inside))
+    shortfall = float(tables.shortfall[model.initial][tables.index(inside, 0.0)])
+    return inside - shortfall + min(cap - inside, 0.0), tables.act(inside)
+
+
+def _return_bounds(env: AutonomousVehicleEnv) -> tuple[int, int]:
+    """
+    :param env: The env (integer road costs and goal reward).
+    :return: ``(worst, top)``: steps × the largest road cost and the goal reward's size (integers).
+    :raises NotImplementedError: For non-integer road costs or goal reward.
+    """
     rewards = np.concatenate([env.road_costs.ravel(), [env.goal_reward]])
     if not np.allclose(rewards, np.round(rewards)):
         raise NotImplementedError("the exact autonomous-vehicle solver needs integer road costs and goal reward")
-    worst = int(env.max_steps * np.abs(env.road_costs).max())
-    top = int(abs(env.goal_reward))
-    # β ranges over b − G with b and G achievable returns; children need one more reward of room on either side.
-    lo, hi = -worst - 2 * top - worst - 1, 2 * top + 2 * worst + 1
-    betas = np.arange(lo, hi + 1, dtype=np.float64)
-    n = betas.size
-    index = np.arange(n)
-    cells = [(x, y) for x in range(env.width) for y in range(env.height) if (x, y) != env.goal]
-    shortfall: dict[Hashable, np.ndarray] = {}
-    mean: dict[Hashable, np.ndarray] = {}
-    choice: dict[Hashable, np.ndarray] = {}
+    return int(env.max_steps * np.abs(env.road_costs).max()), int(abs(env.goal_reward))
 
-    def child_values(state: Any, reward: float) -> tuple[np.ndarray, np.ndarray]:
-        # W(s', β − r): below the grid no return falls short (0); above it W grows with slope 1 and the mean is flat.
-        shifted = index - round(reward)
-        clipped = np.clip(shifted, 0, n - 1)
-        return shortfall[state][clipped] + np.maximum(shifted - (n - 1), 0), mean[state][clipped]
 
-    for k in reversed(range(env.max_steps)):
-        for x, y in cells:
-            # Prefer real moves over free off-grid stays when they tie (staying only wastes time).
-            preferred = sorted(range(model.n_actions), key=lambda a: env.road_type(x, y, a) is None)
-            q_short = np.zeros((model.n_actions, n))
-            q_mean = np.zeros((model.n_actions, n))
-            for action in range(model.n_actions):
-                for prob, reward, child, done in model.outcomes((x, y, k), action):
-                    if done:
-                        q_short[action] += prob * np.maximum(betas - reward, 0.0)
-                        q_mean[action] += prob * reward
-                    else:
-                        w, m = child_values(child, reward)
-                        q_short[action] += prob * w
-                        q_mean[action] += prob * (reward + m)
-            chosen = choose_actions(q_short, q_mean, preferred)
-            choice[(x, y, k)], shortfall[(x, y, k)], mean[(x, y, k)] = chosen, q_short[chosen, index], q_mean[chosen, index]
-    root = model.initial
-    # Achievable returns are integers in [-worst, top] and the objective is linear between integers.
-    feasible = (betas >= -worst) & (betas <= top)
-    objective = np.where(feasible, betas - shortfall[root] / alpha, -np.inf)
-    j = int(np.flatnonzero(objective >= objective.max() - TOL * (1 + abs(objective.max())))[-1])
-    b = float(betas[j])
+class _ShortfallTables:
+    """
+    Backward induction of ``min E[(β − R)^+]`` for every β of the grid ``offset + ℤ`` (within the bounds needed)
+    at once, per core state; ties between shortfall-optimal actions go to the higher expected return, then to
+    real moves over free off-grid stays (:func:`~sb3_cvar.exact.model.choose_actions`).
 
-    def act(state: Any, ret: float) -> int:
-        beta = round(b - ret) - lo
-        return int(choice[state][min(max(beta, 0), n - 1)])
+    :param model: The autonomous vehicle's model.
+    :param offset: The grid's fractional part, in ``[0, 1)``.
+    """
 
-    return b, act
+    def __init__(self, model: AutonomousVehicleModel, offset: float) -> None:
+        env = model.env
+        self.worst, self.top = worst, top = _return_bounds(env)
+        # β ranges over b − G with b and G achievable returns; children need one more reward of room on either side.
+        self.lo = lo = -worst - 2 * top - worst - 1
+        hi = 2 * top + 2 * worst + 1
+        self.offset = offset
+        self.betas = betas = np.arange(lo, hi + 1, dtype=np.float64) + offset
+        self.n = n = betas.size
+        index = np.arange(n)
+        cells = [(x, y) for x in range(env.width) for y in range(env.height) if (x, y) != env.goal]
+        self.shortfall: dict[Hashable, np.ndarray] = {}
+        self.choice: dict[Hashable, np.ndarray] = {}
+        shortfall, choice = self.shortfall, self.choice
+        mean: dict[Hashable, np.ndarray] = {}
+
+        def child_values(state: Any, reward: float) -> tuple[np.ndarray, np.ndarray]:
+            # W(s', β − r): below the grid no return falls short (0); above it W grows with slope 1 and the mean is flat.
+            shifted = index - round(reward)
+            clipped = np.clip(shifted, 0, n - 1)
+            return shortfall[state][clipped] + np.maximum(shifted - (n - 1), 0), mean[state][clipped]
+
+        for k in reversed(range(env.max_steps)):
+            for x, y in cells:
+                # Prefer real moves over free off-grid stays when they tie (staying only wastes time).
+                preferred = sorted(range(model.n_actions), key=lambda a: env.road_type(x, y, a) is None)
+                q_short = np.zeros((model.n_actions, n))
+                q_mean = np.zeros((model.n_actions, n))
+                for action in range(model.n_actions):
+                    for prob, reward, child, done in model.outcomes((x, y, k), action):
+                        if done:
+                            q_short[action] += prob * np.maximum(betas - reward, 0.0)
+                            q_mean[action] += prob * reward
+                        else:
+                            w, m = child_values(child, reward)
+                            q_short[action] += prob * w
+                            q_mean[action] += prob * (reward + m)
+                chosen = choose_actions(q_short, q_mean, preferred)
+                choice[(x, y, k)] = chosen
+                shortfall[(x, y, k)], mean[(x, y, k)] = q_short[chosen, index], q_mean[chosen, index]
+
+    def index(self, b: float, ret: float) -> int:
+        """
+        :param b: The threshold (on the grid: ``b − offset`` an integer).
+        :param ret: The return so far (an integer, up to float noise).
+        :return: The grid index of ``β = b − ret``, clipped to the grid.
+        """
+        return min(max(round(b - self.offset - ret) - self.lo, 0), self.n - 1)
+
+    def act(self, b: float) -> Callable[[Hashable, float], int]:
+        """
+        :param b: The threshold (on the grid).
+        :return: ``act(state, G)``: the action minimising ``E[(b − R)^+]`` in augmented state ``(state, G)``.
+        """
+
+        def act(state: Any, ret: float) -> int:
+            return int(self.choice[state][self.index(b, ret)])
+
+        return act

@@ -1,4 +1,4 @@
-"""The betting game (``CappedBetting-v0``): its finite model and the exact optimal-CVaR dynamic programme."""
+"""The betting game (``CappedBetting-v0``): its finite model and the exact optimal-CVaR and capped-return programmes."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 from sb3_cvar.envs.betting import BettingEnv
 from sb3_cvar.exact.model import TOL, FiniteModel, Node, Outcome, choose_actions, round_key
 
-__all__ = ["BettingModel", "solve_betting"]
+__all__ = ["BettingModel", "solve_betting", "solve_capped_betting"]
 
 
 class BettingModel(FiniteModel):
@@ -103,6 +103,44 @@ def solve_betting(model: BettingModel, alpha: float) -> tuple[float, Callable[[H
     objective = bs - shortfall[model.state_key(model.initial)] / alpha
     b = float(bs[int(np.flatnonzero(objective >= objective.max() - TOL * (1 + abs(objective.max())))[-1])])
 
+    choice, _ = _threshold_policy(model, layers, b)
+    return b, _table_act(model, choice)
+
+
+def solve_capped_betting(model: BettingModel, cap: float) -> tuple[float, Callable[[Hashable, float], int]]:
+    """
+    ``max E[min(R, cap)]`` over policies, by the same backward induction as :func:`solve_betting`'s pass 2.
+
+    ``min(R, C) = C − (C − R)^+``, so maximising the capped return is minimising the shortfall below ``C``. A cap
+    outside the range of returns, ``[−initial_wealth, max_wealth − initial_wealth]``, is solved at the nearest end
+    of that range (the same objective up to a constant: ``min(R, C) = C`` below it, ``= R`` above it).
+
+    :param model: The betting game's model.
+    :param cap: The (finite) cap ``C``.
+    :return: The optimal ``E[min(R, cap)]`` and the optimal action ``act(state, G)``.
+    """
+    w0 = model.env.initial_wealth
+    inside = min(max(cap, -w0), model.env.max_wealth - w0)
+    layers, _ = _reachable_layers(model)
+    choice, (shortfall, _) = _threshold_policy(model, layers, inside)
+    return inside - shortfall + min(cap - inside, 0.0), _table_act(model, choice)
+
+
+def _threshold_policy(
+    model: BettingModel, layers: list[dict[Hashable, Hashable]], b: float
+) -> tuple[dict[Hashable, int], tuple[float, float]]:
+    """
+    Backward induction of ``min E[(b − R)^+]`` for one threshold ``b``, over the reachable states of every round.
+
+    Ties between shortfall-optimal actions go to the higher expected return, then to the smaller bet
+    (:func:`~sb3_cvar.exact.model.choose_actions` with the actions in index order).
+
+    :param model: The betting game's model.
+    :param layers: The reachable states per round (from :func:`_reachable_layers`).
+    :param b: The threshold.
+    :return: The chosen action per state key, and the initial state's (shortfall, expected return) under them.
+    """
+    w0 = model.env.initial_wealth
     choice: dict[Hashable, int] = {}
     value: dict[Hashable, tuple[float, float]] = {}  # (shortfall, mean final return) under the chosen actions
     for layer in reversed(layers[:-1]):
@@ -115,12 +153,22 @@ def solve_betting(model: BettingModel, alpha: float) -> tuple[float, Callable[[H
                     q_mean[action] += prob * mean
             pick = int(choose_actions(q_short, q_mean, range(model.n_actions))[0])
             choice[skey], value[skey] = pick, (float(q_short[pick, 0]), float(q_mean[pick, 0]))
+    return choice, value[model.state_key(model.initial)]
+
+
+def _table_act(model: BettingModel, choice: dict[Hashable, int]) -> Callable[[Hashable, float], int]:
+    """
+    :param model: The betting game's model.
+    :param choice: The action per reachable state key.
+    :return: ``act(state, G)``: the table's action, for a state off the reachable grid (a decoded observation) the
+        action of the nearest wealth in that round.
+    """
 
     def act(state: Any, ret: float) -> int:
         key = model.state_key(state)
-        if key not in choice:  # off the reachable grid (a decoded observation): the nearest wealth in that round
+        if key not in choice:
             t, wealth = state
             key = min((k for k in choice if k[0] == t), key=lambda k: abs(k[1] - wealth))  # type: ignore[index]
         return choice[key]
 
-    return b, act
+    return act

@@ -1,4 +1,4 @@
-"""What the optimal-CVaR solvers return: :class:`OptimalCVaR`, with its policy as an :class:`ExactPolicy`."""
+"""What the exact solvers return: :class:`OptimalCVaR` and :class:`CappedOptimum`, with policies as :class:`ExactPolicy`."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 
 from sb3_cvar.exact.distribution import ReturnDistribution
 
-__all__ = ["ExactPolicy", "OptimalCVaR"]
+__all__ = ["CappedOptimum", "ExactPolicy", "OptimalCVaR"]
 
 
 class ExactPolicy:
@@ -63,3 +63,27 @@ class OptimalCVaR:
     policy: Callable[[Any], int] = field(repr=False)
     distribution: ReturnDistribution | None = field(default=None, repr=False)
     b: float = math.nan
+
+
+@dataclass(frozen=True)
+class CappedOptimum:
+    """
+    A policy maximising the capped return ``E[min(R, cap)]`` (Return Capping's objective at a fixed cap), and the
+    exact distribution of its (uncapped) return.
+
+    Ties between actions of equal capped value go to the higher expected uncapped return, then to the env's
+    preferred action (as for :class:`OptimalCVaR`), state by state: of all capped-optimal policies, this one has the
+    highest mean, the risk-seeking end of that set (others may have a lower mean and a different VaR and CVaR).
+
+    :param env_id: The environment.
+    :param cap: The cap ``C``.
+    :param capped_value: The optimal ``E[min(R, C)]`` (the dynamic programme's value).
+    :param policy: The policy, callable on observations (and by :func:`~sb3_cvar.exact.return_distribution`).
+    :param distribution: Its exact return distribution: ``.var(alpha)``, ``.cvar(alpha)``, ``.mean``.
+    """
+
+    env_id: str
+    cap: float
+    capped_value: float
+    policy: ExactPolicy = field(repr=False)
+    distribution: ReturnDistribution = field(repr=False)

@@ -1,7 +1,11 @@
-"""The entry points by env id: :func:`optimal_cvar` (dispatching to each env's solver) and :func:`return_distribution`."""
+"""The entry points by env id: :func:`optimal_cvar` and :func:`capped_optimum` (dispatching to each env's solver), and
+:func:`return_distribution`."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable, Hashable
+from numbers import Real
 from typing import Any
 
 import gymnasium as gym
@@ -12,14 +16,21 @@ from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.envs.autonomous_vehicle import AutonomousVehicleEnv
 from sb3_cvar.envs.betting import BettingEnv
 from sb3_cvar.envs.guarded_maze_discrete import GuardedMazeDiscreteEnv
-from sb3_cvar.exact.autonomous_vehicle import AutonomousVehicleModel, solve_autonomous_vehicle
-from sb3_cvar.exact.betting import BettingModel, solve_betting
+from sb3_cvar.exact.autonomous_vehicle import (
+    AutonomousVehicleModel,
+    solve_autonomous_vehicle,
+    solve_capped_autonomous_vehicle,
+)
+from sb3_cvar.exact.betting import BettingModel, solve_betting, solve_capped_betting
 from sb3_cvar.exact.distribution import ReturnDistribution, enumerate_returns, policy_probs_fn
 from sb3_cvar.exact.guarded_maze import maze_closed_form
 from sb3_cvar.exact.model import FiniteModel, Node
-from sb3_cvar.exact.solution import ExactPolicy, OptimalCVaR
+from sb3_cvar.exact.solution import CappedOptimum, ExactPolicy, OptimalCVaR
 
-__all__ = ["finite_model", "optimal_cvar", "return_distribution"]
+__all__ = ["CAPPED_ENV_IDS", "capped_optimum", "finite_model", "optimal_cvar", "return_distribution"]
+
+#: The envs :func:`capped_optimum` solves.
+CAPPED_ENV_IDS: tuple[str, ...] = ("CappedBetting-v0", "CappedAutonomousVehicle-v0")
 
 
 def finite_model(env_id: str, env_kwargs: dict[str, Any]) -> tuple[FiniteModel | None, gym.Env]:
@@ -122,10 +133,59 @@ def optimal_cvar(env_id: str, alpha: float, **env_kwargs: Any) -> OptimalCVaR:
     else:
         raise NotImplementedError(f"no exact solver for {env_id}")
 
+    policy, dist = _policy_and_distribution(model, act)
+    return OptimalCVaR(env_id, alpha, dist.cvar(alpha), dist.var(alpha), dist.mean, policy, dist, b)
+
+
+def capped_optimum(env_id: str, cap: float, **env_kwargs: Any) -> CappedOptimum:
+    """
+    An exact maximiser of Return Capping's objective ``E[min(R, cap)]`` at a fixed cap, and its return distribution.
+
+    ``min(R, C) = C − (C − R)^+``, so this is ``min E[(C − R)^+]``: the backward induction over the augmented state
+    that :func:`optimal_cvar` runs for its threshold ``b`` (at ``cap = b`` the policies are the same). By the paper's
+    result, at ``cap`` = VaR_α of a CVaR-optimal policy every capped-optimal policy is CVaR_α-optimal; at other caps
+    the capped optimum shows what the cap-tracking rule ``C ← C + η(VaR_α − C)`` meets: ``distribution.var(alpha)``.
+
+    Ties between actions of equal capped value go to the higher expected (uncapped) return, then to the env's
+    preferred action (the smaller bet; a real move over a free off-grid stay), as in :func:`optimal_cvar`: of all
+    capped-optimal policies, the one with the highest mean (the risk-seeking end of that set).
+
+    :param env_id: ``CappedBetting-v0`` or ``CappedAutonomousVehicle-v0``.
+    :param cap: The cap ``C``: any finite real number (caps beyond the range of returns are valid: ``min(R, C)`` is
+        then ``C`` or ``R``).
+    :param env_kwargs: Keyword arguments of the environment (e.g. ``win_prob=0.88``).
+    :return: The cap, the optimal capped value, the policy and its exact return distribution.
+    :raises ValueError: For a cap that is not a finite real number.
+    :raises NotImplementedError: For other envs.
+    """
+    if isinstance(cap, bool) or not isinstance(cap, Real) or not math.isfinite(cap):
+        raise ValueError(f"cap must be a finite real number (any value in (-inf, inf)), got {cap!r}")
+    cap = float(cap)
+    model, env = finite_model(env_id, env_kwargs)
+    env.close()
+    if isinstance(model, BettingModel):
+        value, act = solve_capped_betting(model, cap)
+    elif isinstance(model, AutonomousVehicleModel):
+        value, act = solve_capped_autonomous_vehicle(model, cap)
+    else:
+        raise NotImplementedError(f"no exact capped-return solver for {env_id}; supported: {', '.join(CAPPED_ENV_IDS)}")
+    policy, dist = _policy_and_distribution(model, act)
+    return CappedOptimum(env_id, cap, value, policy, dist)
+
+
+def _policy_and_distribution(
+    model: FiniteModel, act: Callable[[Hashable, float], int]
+) -> tuple[ExactPolicy, ReturnDistribution]:
+    """
+    :param model: The env's finite model.
+    :param act: ``act(state, G)``: a deterministic policy of the augmented MDP.
+    :return: The policy callable on observations (its table: every observation of its own outcome tree), and its
+        exact return distribution.
+    """
     table: dict[bytes, int] = {}
 
     def probs(nodes: list[Node]) -> np.ndarray:
-        # The optimal policy's own outcome tree, recording the action taken at each observation met on the way.
+        # The policy's own outcome tree, recording the action taken at each observation met on the way.
         rows = np.zeros((len(nodes), model.n_actions))
         for i, (state, ret) in enumerate(nodes):
             action = act(state, ret)
@@ -134,5 +194,4 @@ def optimal_cvar(env_id: str, alpha: float, **env_kwargs: Any) -> OptimalCVaR:
         return rows
 
     dist = enumerate_returns(model, probs)
-    policy = ExactPolicy(act, table, model.decode)
-    return OptimalCVaR(env_id, alpha, dist.cvar(alpha), dist.var(alpha), dist.mean, policy, dist, b)
+    return ExactPolicy(act, table, model.decode), dist
