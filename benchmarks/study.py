@@ -124,6 +124,16 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "ent_coef:0.01"),
     ),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
+    # Added in the third session after the betting cap map (results/betting_gap.md): below the optimal VaR a capped
+    # optimum's VaR exceeds its cap only slightly, so with η 0.2 the cap climbs from the minimum cap 0 slowly.
+    "eta_0.5": ("cap step η 0.5", ("cap_eta:0.5",)),
+    "eta_1": ("cap step η 1 (the cap is the last batch's VaR)", ("cap_eta:1.0",)),
+    # Added in the third session: on the reference guard's continuous maze the capped objective is flat at the cap
+    # -32 (never reaching the goal, never paying the guard, ties with reaching it), and runs stay there; a small weight
+    # on the uncapped return breaks such ties toward the higher mean (CappedPPO's uncapped_weight).
+    "reference_uw": ("(1)-(6), uncapped_weight 0.05", (*_REFERENCE, _ORTHO_OFF, "uncapped_weight:0.05")),
+    "rfk_uw": ("reference_floor_kl, uncapped_weight 0.05", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
+                                                          "target_kl:0.02", "uncapped_weight:0.05")),  # fmt: skip
     # Added in the third session for the betting game: RL Zoo -optimize's best trial (13, results/tuning.md), whose
     # values come from sb3_cvar.tuning.convert_cvar_params on the committed journal; tuned at 100k steps, run at 1M.
     "tuned_13": (

@@ -106,6 +106,50 @@ def test_each_step_is_min_running_return_cap_difference_with_moving_cap() -> Non
     np.testing.assert_allclose(rewards, expected_rewards(SCRIPTS, n_steps, recorder.caps), atol=1e-5)
 
 
+@pytest.mark.parametrize("weight", [0.1, 0.5])
+def test_uncapped_weight_rewards_sum_to_the_mixed_return(weight: float) -> None:
+    # The buffer's rewards of every complete episode sum to (1 - ε)(min(R, C) - min(0, C)) + ε R, with the cap fixed.
+    scripts = [[[-5.0, 1.0, 9.0], [-8.0], [6.0, -1.0]], [[1.0, 1.0], [-6.0, 2.0, 2.0, 2.0]]]
+    cap, n_steps = 2.0, 4
+    recorder = RecordRollouts()
+    model = CappedPPO(
+        "MlpPolicy", scripted_vec_env(scripts), min_cap=cap, uncapped_weight=weight, n_steps=n_steps, batch_size=8,
+        **TINY,
+    )  # fmt: skip
+    model.learn(8 * n_steps * len(scripts), callback=recorder)
+    rewards = np.concatenate(recorder.rewards)
+    for env_index, script in enumerate(scripts):
+        stream = reward_stream(script, len(rewards))
+        sums: dict[int, float] = {}
+        returns: dict[int, float] = {}
+        for step, (episode, _, reward) in enumerate(stream):
+            sums[episode] = sums.get(episode, 0.0) + rewards[step, env_index]
+            returns[episode] = returns.get(episode, 0.0) + reward
+        complete = [e for e in returns if e < stream[-1][0]]
+        assert len(complete) >= 4
+        for episode in complete:
+            ret = returns[episode]
+            expected = (1 - weight) * (min(ret, cap) - min(0.0, cap)) + weight * ret
+            assert sums[episode] == pytest.approx(expected, abs=1e-5)
+            assert abs(expected - (min(ret, cap) - min(0.0, cap))) > 1e-3 or ret == min(ret, cap)
+
+
+def test_uncapped_weight_step_values_and_the_paper_default() -> None:
+    previous, current = np.array([0.0, 1.0, 3.0]), np.array([1.0, 3.0, 4.0])  # steps of +1, +2, +1; cap 2
+    np.testing.assert_allclose(adjusted_rewards(previous, current, 2.0), [1.0, 1.0, 0.0])
+    np.testing.assert_allclose(adjusted_rewards(previous, current, 2.0, 0.25), [1.0, 1.25, 0.25])
+    assert CappedPPO("MlpPolicy", "CappedBetting-v0", device="cpu").uncapped_weight == 0.0
+
+
+def test_uncapped_weight_survives_save_load_and_can_be_changed_on_load(tmp_path) -> None:
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", uncapped_weight=0.1, n_steps=32, batch_size=32, **TINY)
+    model.save(tmp_path / "capped")
+    assert CappedPPO.load(tmp_path / "capped", device="cpu").uncapped_weight == 0.1
+    assert CappedPPO.load(tmp_path / "capped", device="cpu", uncapped_weight=0.0).uncapped_weight == 0.0
+    with pytest.raises(ValueError, match=r"uncapped_weight must be in \[0, 1\)"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", uncapped_weight=1.0)
+
+
 def test_adjusted_rewards_function_telescopes() -> None:
     rng = np.random.default_rng(0)
     for _ in range(100):
@@ -255,6 +299,9 @@ def test_learn_resumes_episodes_mid_way_without_reset() -> None:
         ({"min_cap": float("nan")}, r"min_cap must be a finite number"),
         ({"initial_cap": float("-inf")}, r"initial_cap must be a finite number"),
         ({"min_cap": 1.0, "initial_cap": 0.0}, r"initial_cap must be >= min_cap \(1.0\)"),
+        ({"uncapped_weight": 1.0}, r"uncapped_weight must be in \[0, 1\)"),
+        ({"uncapped_weight": -0.1}, r"uncapped_weight must be in \[0, 1\)"),
+        ({"uncapped_weight": "some"}, r"uncapped_weight must be a number in \[0, 1\)"),
     ],
 )
 def test_bad_input_is_a_clear_error_at_construction(kwargs: dict, message: str) -> None:

@@ -17,7 +17,13 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_cvar.common.capping import adjusted_rewards, check_cap_params, check_min_cap_estimate, update_cap
+from sb3_cvar.common.capping import (
+    adjusted_rewards,
+    check_cap_params,
+    check_min_cap_estimate,
+    check_uncapped_weight,
+    update_cap,
+)
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardAdjustment
 from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
@@ -30,7 +36,15 @@ __all__ = ["CappedPPO", "ReturnCappingMixin"]
 SelfCappedPPO = TypeVar("SelfCappedPPO", bound="ReturnCappingMixin")
 
 # The risk arguments that load() validates and sets (with their constructor defaults for a model saved without them).
-_RISK_ARGUMENTS = ("cvar_alpha", "cap_eta", "min_cap", "initial_cap", "min_cap_episodes", "min_cap_episode_step_limit")
+_RISK_ARGUMENTS = (
+    "cvar_alpha",
+    "cap_eta",
+    "min_cap",
+    "initial_cap",
+    "min_cap_episodes",
+    "min_cap_episode_step_limit",
+    "uncapped_weight",
+)
 
 
 class ReturnCappingMixin(EpisodeReturnMixin):
@@ -60,10 +74,12 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         min_cap_policy: Callable | BaseAlgorithm | None = None,
         min_cap_episodes: int = 1000,
         min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
+        uncapped_weight: float = 0.0,
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
+        uncapped_weight = check_uncapped_weight(uncapped_weight)
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
         min_cap_episode_step_limit = check_episode_step_limit(min_cap_episode_step_limit, "min_cap_episode_step_limit")
@@ -77,6 +93,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.min_cap_policy = min_cap_policy
         self.min_cap_episodes = int(min_cap_episodes)
         self.min_cap_episode_step_limit = min_cap_episode_step_limit
+        self.uncapped_weight = uncapped_weight
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = initial_cap if initial_cap is not None else (min_cap if isinstance(min_cap, float) else float("nan"))
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -168,6 +185,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         merged["min_cap_episode_step_limit"] = check_episode_step_limit(
             merged["min_cap_episode_step_limit"], "min_cap_episode_step_limit"
         )
+        merged["uncapped_weight"] = check_uncapped_weight(merged["uncapped_weight"])
         for key in _RISK_ARGUMENTS:
             kwargs.pop(key, None)
         if not resume:
@@ -193,8 +211,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         return model
 
     def _reward_adjustment(self) -> RewardAdjustment:
-        cap = self.cap
-        return lambda previous, current, _raw: adjusted_rewards(previous, current, cap)
+        cap, weight = self.cap, getattr(self, "uncapped_weight", 0.0)  # models saved before it existed: 0
+        return lambda previous, current, _raw: adjusted_rewards(previous, current, cap, weight)
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
         self.logger.record("rollout/cap", self.cap)
@@ -264,6 +282,12 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
         ending raises :class:`~sb3_cvar.common.wrappers.EpisodeStepLimitError` (a ``RuntimeError``) instead of
         waiting forever on an env whose episodes never end: an integer ``>= 1`` (default 100_000), or ``None``
         for no limit.
+    :param uncapped_weight: ``ε`` in ``[0, 1)``: train on ``(1 - ε) E[min(R, C)] + ε E[R]`` instead of
+        ``E[min(R, C)]`` (each step's reward becomes ``(1 - ε) r^a_t + ε r_t``). 0 (the default) is the paper's method.
+        A small ``ε`` breaks the capped objective's ties in favour of the higher uncapped mean, the same rule as
+        :func:`sb3_cvar.exact.capped_optimum`: where every return is above the cap (a flat capped objective, e.g. an
+        agent that never reaches the goal and never pays the guard while ``C`` sits at that return) the uncapped
+        return still orders the policies. Not in the paper; see ``benchmarks/results/study.md`` for what it does.
     :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
         ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
         ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.

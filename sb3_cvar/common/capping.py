@@ -7,24 +7,55 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MIN_CAP_ESTIMATES", "adjusted_rewards", "check_cap_params", "check_min_cap_estimate", "update_cap"]
+__all__ = [
+    "MIN_CAP_ESTIMATES",
+    "adjusted_rewards",
+    "check_cap_params",
+    "check_min_cap_estimate",
+    "check_uncapped_weight",
+    "update_cap",
+]
 
 #: The string values ``min_cap`` accepts besides a number (see :mod:`sb3_cvar.common.min_cap`).
 MIN_CAP_ESTIMATES = ("random", "conservative")
 
 
-def adjusted_rewards(previous_returns: np.ndarray, returns: np.ndarray, cap: float) -> np.ndarray:
+def adjusted_rewards(
+    previous_returns: np.ndarray, returns: np.ndarray, cap: float, uncapped_weight: float = 0.0
+) -> np.ndarray:
     """
     Per-step adjusted reward of Return Capping (paper Section 4.3): ``r^a_t = min(R_t, C) - min(R_{t-1}, C)``.
 
     With ``R_{-1} = 0`` and a fixed cap, an episode's adjusted rewards telescope to ``min(R_T, C) - min(0, C)``.
+    With ``uncapped_weight`` ``ε > 0`` the reward is ``(1 - ε) r^a_t + ε (R_t - R_{t-1})``, which telescopes to
+    ``(1 - ε) (min(R_T, C) - min(0, C)) + ε R_T``.
 
     :param previous_returns: Running undiscounted returns ``R_{t-1}`` before the step (0 at an episode's start).
     :param returns: Running undiscounted returns ``R_t`` after the step.
     :param cap: The cap ``C``.
+    :param uncapped_weight: ``ε`` in ``[0, 1)``, the weight of the uncapped return (see
+        :class:`~sb3_cvar.CappedPPO`); 0 is the paper's method.
     :return: The adjusted rewards, one per env copy.
     """
-    return np.minimum(returns, cap) - np.minimum(previous_returns, cap)
+    capped = np.minimum(returns, cap) - np.minimum(previous_returns, cap)
+    if uncapped_weight == 0.0:
+        return capped
+    return (1.0 - uncapped_weight) * capped + uncapped_weight * (returns - previous_returns)
+
+
+def check_uncapped_weight(value: Any) -> float:
+    """
+    :param value: ``uncapped_weight``, a number in ``[0, 1)``.
+    :return: It as a float.
+    :raises ValueError: Naming the parameter and its accepted range.
+    """
+    try:
+        weight = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"uncapped_weight must be a number in [0, 1), got {value!r}") from None
+    if isinstance(value, bool) or not 0.0 <= weight < 1.0:
+        raise ValueError(f"uncapped_weight must be in [0, 1), got {value!r}")
+    return weight
 
 
 def update_cap(cap: float, var_estimate: float, cap_eta: float, min_cap: float) -> float:
