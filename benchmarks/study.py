@@ -132,8 +132,10 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # -32 (never reaching the goal, never paying the guard, ties with reaching it), and runs stay there; a small weight
     # on the uncapped return breaks such ties toward the higher mean (CappedPPO's uncapped_weight).
     "reference_uw": ("(1)-(6), uncapped_weight 0.05", (*_REFERENCE, _ORTHO_OFF, "uncapped_weight:0.05")),
-    "rfk_uw": ("reference_floor_kl, uncapped_weight 0.05", (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0",
-                                                          "target_kl:0.02", "uncapped_weight:0.05")),  # fmt: skip
+    "rfk_uw": (
+        "reference_floor_kl, uncapped_weight 0.05",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "uncapped_weight:0.05"),
+    ),
     # Added in the third session for the betting game: RL Zoo -optimize's best trial (13, results/tuning.md), whose
     # values come from sb3_cvar.tuning.convert_cvar_params on the committed journal; tuned at 100k steps, run at 1M.
     "tuned_13": (
