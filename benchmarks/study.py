@@ -136,6 +136,13 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "reference_floor_kl, uncapped_weight 0.05",
         (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "uncapped_weight:0.05"),
     ),
+    # Added in the third session: masked discrete-maze failures commit to the guard route while the cap still lags
+    # below the batch VaR (η 0.2), when the capped objective cannot yet tell the routes apart.
+    "reference_eta_1": ("(1)-(6), cap step η 1", (*_REFERENCE, _ORTHO_OFF, "cap_eta:1.0")),
+    "rfk_eta_1": (
+        "reference_floor_kl, cap step η 1",
+        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:1.0"),
+    ),
     # Added in the third session for the betting game: RL Zoo -optimize's best trial (13, results/tuning.md), whose
     # values come from sb3_cvar.tuning.convert_cvar_params on the committed journal; tuned at 100k steps, run at 1M.
     "tuned_13": (
