@@ -13,10 +13,11 @@ Selection criterion, fixed before the screen was run:
 2. The best one or two arms are run on the masked autonomous vehicle (400k): they must keep every seed ≥ 26.0.
 3. They are then confirmed on the betting game (p = 0.88 and 0.8) and the continuous maze against SB3's defaults.
 
-Third session (written after its first masked screen, before the confirmation runs): the same count decides on the discrete maze, now also with invalid-action
-masking (``--algo maskable_capped_ppo``, the reference code's env), where an arm replaces the shipped one only if it
-scores strictly more of 5 seeds. On the betting game an arm is shipped only if its mean over 5 seeds is higher at
-both win probabilities. Arms added after a result say so in a comment, with the result that prompted them.
+Third session (written after its first masked screen, before the confirmation runs): the same count decides on the
+discrete maze, now also with invalid-action masking (``--algo maskable_capped_ppo``, the reference code's env),
+where an arm replaces the shipped one only if it scores strictly more of 5 seeds. On the betting game an arm is
+shipped only if its mean over 5 seeds is higher at both win probabilities. Arms added after a result say so in a
+comment, with the result that prompted them.
 
 Examples::
 
