@@ -48,8 +48,20 @@ CappedGuardedMaze-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.05
+  # Training: the study's winner on this env (benchmarks/results/study.md, arm reference_floor_kl): the paper's
+  # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
+  # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
+  # advantages' std floored at 1 (raw units) and KL early stopping.
+  reward_scale: 0.00390625
+  advantage_normalization: "rollout"
+  advantage_std_floor: 1.0
+  recompute_advantages: True
+  value_loss: "huber"
+  vf_coef: 1.0
+  minibatch_sampling: "replacement"
+  target_kl: 0.02
 
 CappedGuardedMazeDiscrete-v0:
   n_timesteps: !!float 2e5
