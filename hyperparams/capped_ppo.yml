@@ -21,7 +21,10 @@ CappedBetting-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2
-  cap_eta: 0.2
+  # The paper's η is 0.2. The study (arm eta_1; benchmarks/results/betting_gap.md's cap map) found the cap climbs
+  # toward the optimal VaR too slowly from 0 at p = 0.8: η 1 (the cap is the last batch's VaR) gives 3.60 over 5
+  # seeds against 3.0, and 18.03 at p = 0.88 against 17.1.
+  cap_eta: 1.0
   # The minimum cap the paper used against its baselines: conservative (never bet).
   # Its other two: 16 (VaR of the optimal CVaR policy) and -16 (CVaR of the expected-value policy).
   min_cap: 0.0
