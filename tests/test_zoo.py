@@ -8,6 +8,8 @@ import pytest
 import yaml
 from zoo_cli import SMALL, run, train_args
 
+from benchmarks.run_grid import yaml_rows
+
 pytestmark = pytest.mark.slow
 
 
@@ -31,7 +33,9 @@ def capped_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_capped_ppo_trains_with_shipped_hyperparameters_and_params_override(capped_run: Path) -> None:
     config = saved_config(capped_run)
     # From hyperparams/capped_ppo.yml (the zoo has no such file) ...
-    assert config["cvar_alpha"] == 0.2 and config["cap_eta"] == 0.2 and config["learning_rate"] == 0.001
+    row = yaml_rows("capped_ppo")["CappedBetting-v0"]
+    assert config["cvar_alpha"] == 0.2 and config["learning_rate"] == 0.001
+    assert config["cap_eta"] == row["cap_eta"] == 1.0  # the study's η (the paper's is 0.2)
     assert config["max_grad_norm"] == 1.0 and config["ent_coef"] == 1e-5
     # ... and -params overrides as usual.
     assert config["min_cap"] == -16
