@@ -28,7 +28,9 @@ KILLED_N = 200_000
 RESUMED_N = 200  # rounded up to whole rollouts: 2 * ROLLOUT = 256 steps
 CHECKPOINTS_BEFORE_KILL = 3
 #: A minimum cap below the cap's path (test_zoo.py uses it too), so the checkpoint's cap is its own, not the floor.
-PARAMS = [*SMALL, "min_cap:-16"]
+# η 0.2 (the paper's), not the shipped row's 1: with η 1 the cap is the last batch's VaR, which is the floor -16 while
+# a fifth of the early episodes go bust, and the cap check below needs a cap of the run's own above the floor.
+PARAMS = [*SMALL, "min_cap:-16", "cap_eta:0.2"]
 
 
 def checkpoints(run_dir: Path) -> list[Path]:
