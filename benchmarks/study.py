@@ -60,30 +60,20 @@ _REFERENCE = (
     "vf_coef:1.0",
     "minibatch_sampling:'replacement'",
 )
-_ORTHO_OFF = (
-    'policy_kwargs:"dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, '
-    'optimizer_kwargs=dict(fused=True))"'
-)
+# The YAML rows' networks, with SB3's orthogonal initialisation (on) or PyTorch's default one (off: (5)).
+_NET = "net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU"
+_ORTHO_ON = f'policy_kwargs:"dict({_NET}, optimizer_kwargs=dict(fused=True))"'
+_ORTHO_OFF = f'policy_kwargs:"dict({_NET}, ortho_init=False, optimizer_kwargs=dict(fused=True))"'
+#: The reference-code training with the advantages' std floored at 1 and KL early stopping (``reference_floor_kl``).
+_RFK = (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02")
 
 #: The algorithms with :mod:`sb3_cvar.common.training`'s options (the arms set them).
 TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
-_ORTHO_ON = (
-    'policy_kwargs:"dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, '
-    'optimizer_kwargs=dict(fused=True))"'
-)
+#: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
+_IMPLICIT = {**TRAINING_OPTION_DEFAULTS, "vf_coef": 0.5, "target_kl": None}
 #: Every arm starts from SB3's PPO training (these ``-params`` items come first, so an arm's own items override
 #: them): the arms then mean the same whatever training options a shipped YAML row carries.
-SB3_TRAINING: tuple[str, ...] = (
-    "reward_scale:1.0",
-    "advantage_normalization:'minibatch'",
-    "advantage_std_floor:0.0",
-    "recompute_advantages:False",
-    "value_loss:'mse'",
-    "vf_coef:0.5",
-    "minibatch_sampling:'permutation'",
-    "target_kl:None",
-    _ORTHO_ON,
-)
+SB3_TRAINING: tuple[str, ...] = (*(f"{key}:{value!r}" for key, value in _IMPLICIT.items()), _ORTHO_ON)
 
 #: Arm name -> (description, RL Zoo ``-params`` items on top of the YAML row and :data:`SB3_TRAINING`).
 ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -109,27 +99,26 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "target_kl_lin_lr": ("target_kl 0.02 + linear learning-rate decay", ("target_kl:0.02", "learning_rate:'lin_1e-3'")),
     "reference_floor_kl": (
         "(1)-(6), std floor 1, target_kl 0.02",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02"),
+        _RFK,
     ),
     # Added after reference_floor_kl's 5 seeds: its 2 failures never found the guard-avoiding route (entropy gone).
     "rfk_ent_0.003": (
         "reference_floor_kl, ent_coef 0.003",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "ent_coef:0.003"),
+        (*_RFK, "ent_coef:0.003"),
     ),
     # Added after reference_floor_kl's first betting seeds: final cap 55 against the optimal VaR 34.3.
     "rfk_eta_0.05": (
         "reference_floor_kl, cap step η 0.05",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:0.05"),
+        (*_RFK, "cap_eta:0.05"),
     ),
     "rfk_eta_0.05_lin_lr": (
         "reference_floor_kl, η 0.05, linear lr decay",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:0.05", "learning_rate:'lin_1e-3'"),
+        (*_RFK, "cap_eta:0.05", "learning_rate:'lin_1e-3'"),
     ),
     "rfk_ent_0.01": (
         "reference_floor_kl, ent_coef 0.01",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "ent_coef:0.01"),
+        (*_RFK, "ent_coef:0.01"),
     ),
-    # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     # Added in the third session after the betting cap map (results/betting_gap.md): below the optimal VaR a capped
     # optimum's VaR exceeds its cap only slightly, so with η 0.2 the cap climbs from the minimum cap 0 slowly.
     "eta_0.5": ("cap step η 0.5", ("cap_eta:0.5",)),
@@ -140,14 +129,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "reference_uw": ("(1)-(6), uncapped_weight 0.05", (*_REFERENCE, _ORTHO_OFF, "uncapped_weight:0.05")),
     "rfk_uw": (
         "reference_floor_kl, uncapped_weight 0.05",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "uncapped_weight:0.05"),
+        (*_RFK, "uncapped_weight:0.05"),
     ),
     # Added in the third session: masked discrete-maze failures commit to the guard route while the cap still lags
     # below the batch VaR (η 0.2), when the capped objective cannot yet tell the routes apart.
     "reference_eta_1": ("(1)-(6), cap step η 1", (*_REFERENCE, _ORTHO_OFF, "cap_eta:1.0")),
     "rfk_eta_1": (
         "reference_floor_kl, cap step η 1",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "cap_eta:1.0"),
+        (*_RFK, "cap_eta:1.0"),
     ),
     # Added in the third session for the betting game: RL Zoo -optimize's best trial (13, results/tuning.md), whose
     # values come from sb3_cvar.tuning.convert_cvar_params on the committed journal; tuned at 100k steps, run at 1M.
@@ -167,9 +156,10 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
             'policy_kwargs:"dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"',
         ),
     ),
+    # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (
         "reference_floor_kl, linear lr decay",
-        (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02", "learning_rate:'lin_1e-3'"),
+        (*_RFK, "learning_rate:'lin_1e-3'"),
     ),
 }
 
@@ -189,10 +179,6 @@ def arm_params(arm: str) -> tuple[str, ...]:
     :return: The RL Zoo ``-params`` items of the arm's runs: :data:`SB3_TRAINING`, then the arm's own items.
     """
     return (*SB3_TRAINING, *ARMS[arm][1])
-
-
-#: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
-_IMPLICIT = {**TRAINING_OPTION_DEFAULTS, "vf_coef": 0.5, "target_kl": None}
 
 
 def _normalised(config: dict) -> dict:

@@ -211,7 +211,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         return model
 
     def _reward_adjustment(self) -> RewardAdjustment:
-        cap, weight = self.cap, getattr(self, "uncapped_weight", 0.0)  # models saved before it existed: 0
+        cap, weight = self.cap, self.uncapped_weight  # load() gives models saved before it existed the default 0
         return lambda previous, current, _raw: adjusted_rewards(previous, current, cap, weight)
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
