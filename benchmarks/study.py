@@ -156,6 +156,28 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
             'policy_kwargs:"dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"',
         ),
     ),
+    # Added in the fourth session for the betting game: at p = 0.88 linear decay lifted rfk_eta_0.05 from 14.15 to 18.50
+    # on seed 0, and the remaining gap is policy error (results/betting_gap.md); does it lift the shipped η 1 too?
+    "eta_1_lin_lr": ("cap step η 1, linear lr decay", ("cap_eta:1.0", "learning_rate:'lin_1e-3'")),
+    # Added after eta_1_lin_lr's seeds 0-1 at p = 0.88 (exact CVaR 19.0, greedy 20.5, capped optimum 21.7): the
+    # betting objective is undiscounted, but γ 0.99 over the adjusted rewards credits early wins more than late losses.
+    "eta_1_lin_lr_gamma_1": (
+        "cap step η 1, linear lr decay, γ 1",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "gamma:1.0"),
+    ),
+    # Added in the fourth session for the reference guard's continuous maze: η 1 runs sit on the guard route (its
+    # batch VaR_0.05 flips between the guard cost and the route's return, the guard's probability being α) or at the
+    # −32 plateau, where CVaR itself is flat; a small uncapped weight breaks that tie, a half step smooths the flip.
+    "rfk_eta_1_uw_0.01": ("reference_floor_kl, η 1, uncapped_weight 0.01", (*_RFK, "cap_eta:1.0", "uncapped_weight:0.01")),
+    "rfk_eta_0.5": ("reference_floor_kl, cap step η 0.5", (*_RFK, "cap_eta:0.5")),
+    # Added after rfk_eta_0.5's seed 1: with the cap at the minimum −151 nothing is capped in the first updates and
+    # the policy drifts to the −32 plateau (mean −32 by its third update). Two ways to give those updates a signal:
+    # start the cap at the highest return (risk-neutral at first, the cap then comes down), or an uncapped weight.
+    "rfk_eta_0.5_ic_16": ("reference_floor_kl, η 0.5, initial cap 16", (*_RFK, "cap_eta:0.5", "initial_cap:16.0")),
+    "rfk_eta_0.5_uw_0.05": (
+        "reference_floor_kl, η 0.5, uncapped_weight 0.05",
+        (*_RFK, "cap_eta:0.5", "uncapped_weight:0.05"),
+    ),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (
         "reference_floor_kl, linear lr decay",
