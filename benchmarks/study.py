@@ -178,6 +178,12 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "reference_floor_kl, η 0.5, uncapped_weight 0.05",
         (*_RFK, "cap_eta:0.5", "uncapped_weight:0.05"),
     ),
+    # Added after rfk_eta_0.5_ic_16's 6/6 on the reference guard and its guard route on the paper guard's seed 0: η 1
+    # when the cap goes up (as rfk_eta_1, 5/5 on the paper guard), the half step only while it comes down from 16.
+    "rfk_ic_16_down_0.5": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 16",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:16.0"),
+    ),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (
         "reference_floor_kl, linear lr decay",

@@ -31,7 +31,7 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
 def test_arm_params_name_real_constructor_arguments() -> None:
     known = {*TRAINING_OPTION_DEFAULTS, "vf_coef", "policy_kwargs", "learning_rate", "target_kl", "ent_coef", "cap_eta"}
     known |= {"clip_range", "n_epochs", "max_grad_norm", "n_steps", "batch_size", "gamma", "gae_lambda"}
-    known |= {"uncapped_weight"}
+    known |= {"uncapped_weight", "initial_cap", "cap_eta_down"}
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item

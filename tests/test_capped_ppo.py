@@ -15,7 +15,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_cvar import CappedPPO
-from sb3_cvar.common.capping import adjusted_rewards
+from sb3_cvar.common.capping import adjusted_rewards, update_cap
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
@@ -228,6 +228,57 @@ def test_cap_update_exact_value_after_one_rollout() -> None:
     assert model.cap == pytest.approx(-1.25 + 0.25 * (1.0 - -1.25))
 
 
+@pytest.mark.parametrize(
+    ("initial_cap", "cap_eta", "cap_eta_down", "caps"),
+    [
+        # Above the VaR 1 the cap comes down by cap_eta_down: 9 -> 7 -> 5.5; cap_eta 1 would give 1 at once.
+        (9.0, 1.0, 0.25, (7.0, 5.5)),
+        # Below it the cap goes up by cap_eta whatever cap_eta_down is: -2 -> -1.25 -> -0.6875.
+        (-2.0, 0.25, 0.9, (-1.25, -0.6875)),
+        # None: cap_eta both ways (the paper's rule): 9 -> 7 -> 5.5 with cap_eta 0.25.
+        (9.0, 0.25, None, (7.0, 5.5)),
+    ],
+)
+def test_cap_eta_down_is_the_step_only_when_the_var_is_below_the_cap(
+    initial_cap: float, cap_eta: float, cap_eta_down: float | None, caps: tuple[float, float]
+) -> None:
+    # Returns -3, 1, 5, 9 in every rollout: VaR_0.5 = 1.
+    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
+    model = CappedPPO(
+        "MlpPolicy",
+        scripted_vec_env(scripts),
+        cvar_alpha=0.5,
+        cap_eta=cap_eta,
+        cap_eta_down=cap_eta_down,
+        min_cap=-10.0,
+        initial_cap=initial_cap,
+        n_steps=2,
+        batch_size=8,
+        **TINY,
+    )
+    model.learn(8)
+    assert model.cap == pytest.approx(caps[0])
+    model.learn(8, reset_num_timesteps=False)
+    assert model.cap == pytest.approx(caps[1])
+
+
+def test_update_cap_floors_a_cap_that_comes_down_by_cap_eta_down() -> None:
+    assert update_cap(10.0, -20.0, 1.0, -5.0, cap_eta_down=0.5) == -5.0
+    assert update_cap(10.0, 0.0, 1.0, -5.0, cap_eta_down=0.5) == 5.0
+    assert update_cap(10.0, 0.0, 1.0, -5.0) == 0.0
+    assert update_cap(0.0, 10.0, 0.5, -5.0, cap_eta_down=0.1) == 5.0
+
+
+def test_cap_eta_down_survives_save_load_and_can_be_changed_on_load(tmp_path) -> None:
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_down=0.3, n_steps=32, batch_size=32, **TINY)
+    assert CappedPPO("MlpPolicy", "CappedBetting-v0", device="cpu").cap_eta_down is None
+    model.save(tmp_path / "capped")
+    assert CappedPPO.load(tmp_path / "capped", device="cpu").cap_eta_down == 0.3
+    assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=None).cap_eta_down is None
+    with pytest.raises(ValueError, match=r"cap_eta_down must be None or in \(0, 1\]"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=0.0)
+
+
 def test_cap_is_floored_at_min_cap() -> None:
     scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
     model = CappedPPO(
@@ -302,6 +353,9 @@ def test_learn_resumes_episodes_mid_way_without_reset() -> None:
         ({"uncapped_weight": 1.0}, r"uncapped_weight must be in \[0, 1\)"),
         ({"uncapped_weight": -0.1}, r"uncapped_weight must be in \[0, 1\)"),
         ({"uncapped_weight": "some"}, r"uncapped_weight must be a number in \[0, 1\)"),
+        ({"cap_eta_down": 0.0}, r"cap_eta_down must be None or in \(0, 1\]"),
+        ({"cap_eta_down": 1.5}, r"cap_eta_down must be None or in \(0, 1\]"),
+        ({"cap_eta_down": "slow"}, r"cap_eta_down must be None or a number in \(0, 1\]"),
     ],
 )
 def test_bad_input_is_a_clear_error_at_construction(kwargs: dict, message: str) -> None:

@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_cvar.common.capping import (
     adjusted_rewards,
+    check_cap_eta_down,
     check_cap_params,
     check_min_cap_estimate,
     check_uncapped_weight,
@@ -44,6 +45,7 @@ _RISK_ARGUMENTS = (
     "min_cap_episodes",
     "min_cap_episode_step_limit",
     "uncapped_weight",
+    "cap_eta_down",
 )
 
 
@@ -75,11 +77,13 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         min_cap_episodes: int = 1000,
         min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
         uncapped_weight: float = 0.0,
+        cap_eta_down: float | None = None,
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         uncapped_weight = check_uncapped_weight(uncapped_weight)
+        cap_eta_down = check_cap_eta_down(cap_eta_down)
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
         min_cap_episode_step_limit = check_episode_step_limit(min_cap_episode_step_limit, "min_cap_episode_step_limit")
@@ -94,6 +98,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.min_cap_episodes = int(min_cap_episodes)
         self.min_cap_episode_step_limit = min_cap_episode_step_limit
         self.uncapped_weight = uncapped_weight
+        self.cap_eta_down = cap_eta_down
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = initial_cap if initial_cap is not None else (min_cap if isinstance(min_cap, float) else float("nan"))
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -164,8 +169,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         :param print_system_info: As in SB3's ``load``.
         :param force_reset: As in SB3's ``load``.
         :param kwargs: Attributes to set on the loaded model: ``cvar_alpha``, ``cap_eta``, ``min_cap``,
-            ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes``, ``min_cap_episode_step_limit`` and any PPO
-            attribute.
+            ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes``, ``min_cap_episode_step_limit``,
+            ``uncapped_weight``, ``cap_eta_down`` and any PPO attribute.
         :return: The model.
         """
         data = read_model_data(path, custom_objects, cls.__name__)
@@ -186,6 +191,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             merged["min_cap_episode_step_limit"], "min_cap_episode_step_limit"
         )
         merged["uncapped_weight"] = check_uncapped_weight(merged["uncapped_weight"])
+        merged["cap_eta_down"] = check_cap_eta_down(merged["cap_eta_down"])
         for key in _RISK_ARGUMENTS:
             kwargs.pop(key, None)
         if not resume:
@@ -239,7 +245,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             )
         assert isinstance(self.min_cap, float), "an estimated min_cap is resolved in _setup_learn"
         self.last_var = var(returns, self.cvar_alpha)
-        self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap)
+        self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap, self.cap_eta_down)
 
 
 class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
@@ -288,6 +294,12 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
         :func:`sb3_cvar.exact.capped_optimum`: where every return is above the cap (a flat capped objective, e.g. an
         agent that never reaches the goal and never pays the guard while ``C`` sits at that return) the uncapped
         return still orders the policies. Not in the paper; see ``benchmarks/results/study.md`` for what it does.
+    :param cap_eta_down: Step size ``η_down`` in ``(0, 1]`` used instead of ``η`` when ``VaR̂_α < C`` (the cap comes
+        down); ``None`` (the default, the paper's rule) uses ``η`` both ways. With ``initial_cap`` at the highest
+        return, ``cap_eta=1`` and a smaller ``cap_eta_down``, training starts risk-neutral for a few updates while the
+        cap comes down, then the cap follows the VaR up at once: an exit from a plateau where the CVaR is flat at a
+        return that many episodes share (the reference code's continuous-maze guard; ``benchmarks/results/study.md``).
+        Not in the paper.
     :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
         ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
         ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.

@@ -10,6 +10,7 @@ import numpy as np
 __all__ = [
     "MIN_CAP_ESTIMATES",
     "adjusted_rewards",
+    "check_cap_eta_down",
     "check_cap_params",
     "check_min_cap_estimate",
     "check_uncapped_weight",
@@ -58,17 +59,37 @@ def check_uncapped_weight(value: Any) -> float:
     return weight
 
 
-def update_cap(cap: float, var_estimate: float, cap_eta: float, min_cap: float) -> float:
+def update_cap(cap: float, var_estimate: float, cap_eta: float, min_cap: float, cap_eta_down: float | None = None) -> float:
     """
-    Cap update of Algorithm 1: ``C <- max(C + η (VaR̂ - C), C^M)``.
+    Cap update of Algorithm 1: ``C <- max(C + η (VaR̂ - C), C^M)``, with the step ``η_down`` instead of ``η``
+    when ``VaR̂ < C`` (the cap comes down) if one is given.
 
     :param cap: The current cap ``C``.
     :param var_estimate: ``VaR̂_α`` of the uncapped returns of the episodes sampled with the current policy.
     :param cap_eta: Step size ``η``.
     :param min_cap: Minimum cap ``C^M``.
+    :param cap_eta_down: Step size when ``VaR̂ < C``; ``None``: ``η`` both ways (the paper's rule).
     :return: The new cap.
     """
-    return float(max(cap + cap_eta * (var_estimate - cap), min_cap))
+    eta = cap_eta if cap_eta_down is None or var_estimate >= cap else cap_eta_down
+    return float(max(cap + eta * (var_estimate - cap), min_cap))
+
+
+def check_cap_eta_down(value: Any) -> float | None:
+    """
+    :param value: ``cap_eta_down``: ``None``, or a number in ``(0, 1]``.
+    :return: The value as a float (or ``None``).
+    :raises ValueError: Naming the parameter and its accepted range.
+    """
+    if value is None:
+        return None
+    try:
+        eta = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"cap_eta_down must be None or a number in (0, 1], got {value!r}") from None
+    if not 0.0 < eta <= 1.0:
+        raise ValueError(f"cap_eta_down must be None or in (0, 1], got {value!r}")
+    return eta
 
 
 def _finite(value: Any, name: str) -> float:
