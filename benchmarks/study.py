@@ -19,6 +19,12 @@ where an arm replaces the shipped one only if it scores strictly more of 5 seeds
 shipped only if its mean over 5 seeds is higher at both win probabilities. Arms added after a result say so in a
 comment, with the result that prompted them.
 
+Fourth session (written after the continuous-maze screens on seeds 1-2 of the reference guard and seed 0 of the
+paper's, before the confirmation runs): one row serves both guards, so an arm replaces the shipped continuous-maze
+row only if, over 6 seeds at the reference guard, more seeds end guard-avoiding and off the −32 plateau (last-10
+batch CVaR ≥ −20), and over 5 seeds at the paper's guard every seed still does and its mean stays above masked
+CVaR-PPO's (−13.86).
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -183,6 +189,19 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_16_down_0.5": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 16",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:16.0"),
+    ),
+    # Added after rfk_ic_16_down_0.5's reference-guard seeds 1-2 (-12.0, -8.5: out of the trap, then a noisier end
+    # than rfk_eta_0.5_ic_16's): linear lr decay, which steadied the betting game's final policies.
+    "rfk_ic_16_down_0.5_lin_lr": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 16, linear lr decay",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:16.0", "learning_rate:'lin_1e-3'"),
+    ),
+    # Added after rfk_ic_16_down_0.5's paper-guard seed 1 took the guard route (-63.5), as rfk_eta_0.5_ic_16's seed 0
+    # had: a risk-neutral start favours that route there. A cap of 0 is above the −32 plateau but below the guard
+    # route's usual return, so it breaks the plateau without the pull toward the mean.
+    "rfk_ic_0_down_0.5": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0"),
     ),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (

@@ -15,7 +15,9 @@ CappedBetting-v0:
   policy: "MlpPolicy"
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 1e-3
+  # The paper's constant 1e-3, decayed linearly to 0 here (study arm eta_1_lin_lr): over 5 seeds 19.24 at p = 0.88
+  # against 18.03 with the constant rate, and 3.66 against 3.60 at p = 0.8 (benchmarks/results/study.md).
+  learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0

@@ -56,6 +56,13 @@ CappedGuardedMaze-v0:
   cvar_alpha: 0.05
   # The paper's η is 0.2; η 1 (the cap is the last batch's VaR; study arm rfk_eta_1) is the discrete maze's winner.
   cap_eta: 1.0
+  # The cap starts at 0 and comes down by half steps, then follows the VaR up at once (study arm rfk_ic_0_down_0.5).
+  # With the reference code's guard (penalty_steps=32) and the cap starting at the minimum, runs settle at -32 (never
+  # reach the goal, never meet the guard), where the capped objective and the CVaR are flat. A cap above -32 for the
+  # first updates breaks that plateau; 0 is also below the guard route's usual return, so training is not
+  # risk-neutral at the start (a start at 16 sent some paper-guard seeds down the guard route).
+  cap_eta_down: 0.5
+  initial_cap: 0.0
   # The minimum cap the paper used against its baselines: conservative.
   # Its other two: -3.7 (VaR of the optimal guard-avoiding route) and -54 (CVaR of the expected-value policy).
   min_cap: -151.0

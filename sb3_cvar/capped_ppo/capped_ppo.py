@@ -295,11 +295,10 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
         agent that never reaches the goal and never pays the guard while ``C`` sits at that return) the uncapped
         return still orders the policies. Not in the paper; see ``benchmarks/results/study.md`` for what it does.
     :param cap_eta_down: Step size ``η_down`` in ``(0, 1]`` used instead of ``η`` when ``VaR̂_α < C`` (the cap comes
-        down); ``None`` (the default, the paper's rule) uses ``η`` both ways. With ``initial_cap`` at the highest
-        return, ``cap_eta=1`` and a smaller ``cap_eta_down``, training starts risk-neutral for a few updates while the
-        cap comes down, then the cap follows the VaR up at once: an exit from a plateau where the CVaR is flat at a
-        return that many episodes share (the reference code's continuous-maze guard; ``benchmarks/results/study.md``).
-        Not in the paper.
+        down); ``None`` (the default, the paper's rule) uses ``η`` both ways. With ``initial_cap`` above a return
+        that many episodes share, ``cap_eta=1`` and a smaller ``cap_eta_down``, the cap takes a few updates to come
+        down to the VaR and then follows it up at once: an exit from such a plateau, where the capped objective and the
+        CVaR are flat (the reference code's continuous-maze guard; ``benchmarks/results/study.md``). Not in the paper.
     :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
         ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
         ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.
