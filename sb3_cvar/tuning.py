@@ -264,10 +264,16 @@ def convert_cvar_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     ``*_pow`` -> ``2 ** value``, ``one_minus_*`` -> ``1 - value``, ``net_arch`` / ``activation_fn`` names ->
     ``policy_kwargs``. Used by the samplers and by ``--trial-id`` replay.
 
+    A sampled ``min_cap`` also sets ``initial_cap`` to ``None``: the cap starts at the sampled minimum (Algorithm 1),
+    whatever ``initial_cap`` the row has (an estimated minimum cap refuses any other start, and a sampled number may
+    lie above the row's start).
+
     :param sampled_params: A trial's parameters (``trial.params``), any subset of the search space's names.
     :return: Keyword arguments for the algorithm's constructor (replacing the row's ``policy_kwargs``).
     """
     hyperparams = dict(sampled_params)
+    if "min_cap" in hyperparams:
+        hyperparams["initial_cap"] = None
     for name in ("n_steps", "batch_size"):
         if f"{name}_pow" in hyperparams:
             hyperparams[name] = 2 ** int(hyperparams.pop(f"{name}_pow"))

@@ -249,6 +249,9 @@ def test_converter_replays_trial_params() -> None:
     assert hyperparams["n_steps"] == 64 and hyperparams["batch_size"] == 32 and hyperparams["gamma"] == pytest.approx(0.99)
     assert hyperparams["policy_kwargs"]["net_arch"] == dict(pi=[64], vf=[64]) and hyperparams["cap_eta"] == 0.3
     assert hyperparams["min_cap"] == "random"
+    # The cap starts at the sampled minimum, whatever initial_cap the row has (the masked maze row starts it at 0).
+    assert hyperparams["initial_cap"] is None
+    assert "initial_cap" not in convert_cvar_params({"cap_eta": 0.3})
 
 
 # --------------------------------------------------------------------------------------------------------------------
