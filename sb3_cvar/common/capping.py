@@ -81,14 +81,17 @@ def check_cap_eta_down(value: Any) -> float | None:
     :return: The value as a float (or ``None``).
     :raises ValueError: Naming the parameter and its accepted range.
     """
-    if value is None:
-        return None
+    return None if value is None else _step_size(value, "cap_eta_down", "None or ")
+
+
+def _step_size(value: Any, name: str, alternatives: str = "") -> float:
+    """A cap step size in ``(0, 1]`` as a float; the errors name ``name`` and, before the range, ``alternatives``."""
     try:
         eta = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"cap_eta_down must be None or a number in (0, 1], got {value!r}") from None
+        raise ValueError(f"{name} must be {alternatives}a number in (0, 1], got {value!r}") from None
     if not 0.0 < eta <= 1.0:
-        raise ValueError(f"cap_eta_down must be None or in (0, 1], got {value!r}")
+        raise ValueError(f"{name} must be {alternatives}in (0, 1], got {value!r}")
     return eta
 
 
@@ -112,12 +115,7 @@ def check_cap_params(cap_eta: Any, min_cap: Any, initial_cap: Any) -> tuple[floa
     :return: ``(cap_eta, min_cap, initial_cap)``, numbers as floats.
     :raises ValueError: Naming the offending parameter and its accepted range.
     """
-    try:
-        eta = float(cap_eta)
-    except (TypeError, ValueError):
-        raise ValueError(f"cap_eta must be a number in (0, 1], got {cap_eta!r}") from None
-    if not 0.0 < eta <= 1.0:
-        raise ValueError(f"cap_eta must be in (0, 1], got {cap_eta!r}")
+    eta = _step_size(cap_eta, "cap_eta")
     if isinstance(min_cap, str) and min_cap in MIN_CAP_ESTIMATES:
         return eta, min_cap, None if initial_cap is None else _finite(initial_cap, "initial_cap")
     if isinstance(min_cap, str):
