@@ -25,6 +25,13 @@ row only if, over 6 seeds at the reference guard, more seeds end guard-avoiding 
 batch CVaR ≥ −20), and over 5 seeds at the paper's guard every seed still does and its mean stays above masked
 CVaR-PPO's (−13.86).
 
+Fifth session (written before its runs). Continuous maze: an arm replaces the shipped row (``rfk_ic_0_down_0.5``) if,
+over 6 seeds at the reference guard, no fewer seeds end ≥ −20 (6/6) and the mean is higher (−7.48), and over 5 seeds
+at the paper's guard every seed ends ≥ −20 with the mean above masked CVaR-PPO's (−13.86). Betting game: new arms are
+screened at p = 0.88 on seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy (``benchmarks.betting_gap``,
+free of the batch figure's sampling noise); the best is run on seeds 2-4 and at p = 0.8 only if it beats
+``eta_1_lin_lr``'s 18.98 there (19.01, 18.95), and is shipped by the third session's rule.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -203,6 +210,18 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0"),
     ),
+    # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
+    # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
+    # at −5.94 on 6/6. The half step both ways, started at 0 (which kept the paper's guard, where 16 did not).
+    "rfk_eta_0.5_ic_0": ("reference_floor_kl, η 0.5, initial cap 0", (*_RFK, "cap_eta:0.5", "initial_cap:0.0")),
+    # Added in the fifth session for the betting game: at p = 0.88 the final policies' exact CVaR is 18.2-19.7, their
+    # greedy versions' 19.9-20.8 and the capped optimum at their caps 21.7-23.0 (results/betting_gap.md): the policy
+    # is neither sharp nor optimal for its cap. Twice the optimisation per batch, or a three times higher start rate.
+    "eta_1_lin_lr_ep_10": (
+        "cap step η 1, linear lr decay, 10 epochs",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10"),
+    ),
+    "eta_1_lin_lr_3e-3": ("cap step η 1, linear lr decay from 3e-3", ("cap_eta:1.0", "learning_rate:'lin_3e-3'")),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (
         "reference_floor_kl, linear lr decay",
