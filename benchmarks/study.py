@@ -214,6 +214,13 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
     # at −5.94 on 6/6. The half step both ways, started at 0 (which kept the paper's guard, where 16 did not).
     "rfk_eta_0.5_ic_0": ("reference_floor_kl, η 0.5, initial cap 0", (*_RFK, "cap_eta:0.5", "initial_cap:0.0")),
+    # Added after rfk_eta_0.5_ic_0's paper-guard seed 2 stayed on the guard route (-68.5): η 1 up keeps the paper's
+    # guard, and the reference guard's low windows under rfk_ic_0_down_0.5 are single updates at -13 to -20 amid -5 to
+    # -7 ones; linear lr decay, which steadied the betting game's final policies, damps the last updates' steps.
+    "rfk_ic_0_down_0.5_lin_lr": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, linear lr decay",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "learning_rate:'lin_1e-3'"),
+    ),
     # Added in the fifth session for the betting game: at p = 0.88 the final policies' exact CVaR is 18.2-19.7, their
     # greedy versions' 19.9-20.8 and the capped optimum at their caps 21.7-23.0 (results/betting_gap.md): the policy
     # is neither sharp nor optimal for its cap. Twice the optimisation per batch, or a three times higher start rate.
