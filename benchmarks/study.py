@@ -221,6 +221,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, linear lr decay",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "learning_rate:'lin_1e-3'"),
     ),
+    # Added after rfk_ic_0_down_0.5_lin_lr's reference-guard seeds 0-2 (-7.96, -7.61, -8.71, no better): under
+    # rfk_ic_0_down_0.5 the cap sits 0.14-0.35 above the batch VaR over the last 30 updates (η 1 up, 0.5 down), under
+    # the symmetric rfk_eta_0.5_ic_16 and rfk_eta_1 within 0.07 of it, and those end at -5 to -6 once guard-avoiding.
+    # The half step down only for the first 300k steps (the plateau exit), then η 1 both ways as rfk_eta_1.
+    "rfk_ic_0_down_0.5_300k": (
+        "reference_floor_kl, initial cap 0, η 1 up and 0.5 down for 300k steps, then η 1",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "cap_eta_down_steps:300000", "initial_cap:0.0"),
+    ),
     # Added in the fifth session for the betting game: at p = 0.88 the final policies' exact CVaR is 18.2-19.7, their
     # greedy versions' 19.9-20.8 and the capped optimum at their caps 21.7-23.0 (results/betting_gap.md): the policy
     # is neither sharp nor optimal for its cap. Twice the optimisation per batch, or a three times higher start rate.

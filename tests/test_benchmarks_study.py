@@ -19,8 +19,10 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
     rows = [("sb3_default", s, v) for s, v in enumerate([-4.0, -40.0, -38.0])]
     rows += [("reference_floor_kl", s, v) for s, v in enumerate([-4.0, -4.3, -39.0])]
     summary = pd.DataFrame(
-        [{"arm": arm, "env": env, "variant": "default", "algo": "capped_ppo", "seed": seed, "last10_batch_cvar": value}
-         for arm, seed, value in rows]
+        [
+            {"arm": arm, "env": env, "variant": "default", "algo": "capped_ppo", "seed": seed, "last10_batch_cvar": value}
+            for arm, seed, value in rows
+        ]
     )
     lines = [line for line in markdown(summary) if line.startswith("| ") and "arm" not in line]
     assert lines[0].startswith("| reference_floor_kl |") and "| 2/3 |" in lines[0]
@@ -31,7 +33,7 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
 def test_arm_params_name_real_constructor_arguments() -> None:
     known = {*TRAINING_OPTION_DEFAULTS, "vf_coef", "policy_kwargs", "learning_rate", "target_kl", "ent_coef", "cap_eta"}
     known |= {"clip_range", "n_epochs", "max_grad_norm", "n_steps", "batch_size", "gamma", "gae_lambda"}
-    known |= {"uncapped_weight", "initial_cap", "cap_eta_down"}
+    known |= {"uncapped_weight", "initial_cap", "cap_eta_down", "cap_eta_down_steps"}
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item

@@ -262,6 +262,53 @@ def test_cap_eta_down_is_the_step_only_when_the_var_is_below_the_cap(
     assert model.cap == pytest.approx(caps[1])
 
 
+@pytest.mark.parametrize(
+    ("cap_eta_down_steps", "caps"),
+    [
+        # Each rollout is 8 env steps. The first cap update (after step 8) still comes down by cap_eta_down: 9 -> 7;
+        # the second (after step 16) is past the limit and takes cap_eta 1: 7 -> the VaR 1.
+        (8, (7.0, 1.0)),
+        # A limit of 16 covers both updates: 9 -> 7 -> 5.5, as with no limit.
+        (16, (7.0, 5.5)),
+        (None, (7.0, 5.5)),
+        # A limit below the first update's step count: cap_eta from the start.
+        (7, (1.0, 1.0)),
+    ],
+)
+def test_cap_eta_down_applies_for_cap_eta_down_steps_env_steps(
+    cap_eta_down_steps: int | None, caps: tuple[float, float]
+) -> None:
+    # Returns -3, 1, 5, 9 in every rollout: VaR_0.5 = 1.
+    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
+    model = CappedPPO(
+        "MlpPolicy",
+        scripted_vec_env(scripts),
+        cvar_alpha=0.5,
+        cap_eta=1.0,
+        cap_eta_down=0.25,
+        cap_eta_down_steps=cap_eta_down_steps,
+        min_cap=-10.0,
+        initial_cap=9.0,
+        n_steps=2,
+        batch_size=8,
+        **TINY,
+    )
+    model.learn(8)
+    assert model.cap == pytest.approx(caps[0])
+    model.learn(8, reset_num_timesteps=False)
+    assert model.cap == pytest.approx(caps[1])
+
+
+def test_cap_eta_down_steps_survives_save_load_and_is_checked_on_load(tmp_path) -> None:
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_down=0.5, cap_eta_down_steps=300_000, device="cpu")
+    assert CappedPPO("MlpPolicy", "CappedBetting-v0", device="cpu").cap_eta_down_steps is None
+    model.save(tmp_path / "capped")
+    assert CappedPPO.load(tmp_path / "capped", device="cpu").cap_eta_down_steps == 300_000
+    assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down_steps=None).cap_eta_down_steps is None
+    with pytest.raises(ValueError, match=r"cap_eta_down_steps=300000 limits cap_eta_down, which is None"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=None)
+
+
 def test_update_cap_floors_a_cap_that_comes_down_by_cap_eta_down() -> None:
     assert update_cap(10.0, -20.0, 1.0, -5.0, cap_eta_down=0.5) == -5.0
     assert update_cap(10.0, 0.0, 1.0, -5.0, cap_eta_down=0.5) == 5.0
@@ -356,6 +403,10 @@ def test_learn_resumes_episodes_mid_way_without_reset() -> None:
         ({"cap_eta_down": 0.0}, r"cap_eta_down must be None or in \(0, 1\]"),
         ({"cap_eta_down": 1.5}, r"cap_eta_down must be None or in \(0, 1\]"),
         ({"cap_eta_down": "slow"}, r"cap_eta_down must be None or a number in \(0, 1\]"),
+        ({"cap_eta_down": 0.5, "cap_eta_down_steps": 0}, r"cap_eta_down_steps must be None or an integer >= 1"),
+        ({"cap_eta_down": 0.5, "cap_eta_down_steps": 1.5}, r"cap_eta_down_steps must be None or an integer >= 1"),
+        ({"cap_eta_down": 0.5, "cap_eta_down_steps": True}, r"cap_eta_down_steps must be None or an integer >= 1"),
+        ({"cap_eta_down_steps": 1000}, r"cap_eta_down_steps=1000 limits cap_eta_down, which is None"),
     ],
 )
 def test_bad_input_is_a_clear_error_at_construction(kwargs: dict, message: str) -> None:

@@ -20,6 +20,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_cvar.common.capping import (
     adjusted_rewards,
     check_cap_eta_down,
+    check_cap_eta_down_steps,
     check_cap_params,
     check_min_cap_estimate,
     check_uncapped_weight,
@@ -46,6 +47,7 @@ _RISK_ARGUMENTS = (
     "min_cap_episode_step_limit",
     "uncapped_weight",
     "cap_eta_down",
+    "cap_eta_down_steps",
 )
 
 
@@ -78,12 +80,14 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
         uncapped_weight: float = 0.0,
         cap_eta_down: float | None = None,
+        cap_eta_down_steps: int | None = None,
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         uncapped_weight = check_uncapped_weight(uncapped_weight)
         cap_eta_down = check_cap_eta_down(cap_eta_down)
+        cap_eta_down_steps = check_cap_eta_down_steps(cap_eta_down_steps, cap_eta_down)
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
         min_cap_episode_step_limit = check_episode_step_limit(min_cap_episode_step_limit, "min_cap_episode_step_limit")
@@ -99,6 +103,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.min_cap_episode_step_limit = min_cap_episode_step_limit
         self.uncapped_weight = uncapped_weight
         self.cap_eta_down = cap_eta_down
+        self.cap_eta_down_steps = cap_eta_down_steps
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = initial_cap if initial_cap is not None else (min_cap if isinstance(min_cap, float) else float("nan"))
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -170,7 +175,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         :param force_reset: As in SB3's ``load``.
         :param kwargs: Attributes to set on the loaded model: ``cvar_alpha``, ``cap_eta``, ``min_cap``,
             ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes``, ``min_cap_episode_step_limit``,
-            ``uncapped_weight``, ``cap_eta_down`` and any PPO attribute.
+            ``uncapped_weight``, ``cap_eta_down``, ``cap_eta_down_steps`` and any PPO attribute.
         :return: The model.
         """
         data = read_model_data(path, custom_objects, cls.__name__)
@@ -192,6 +197,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         )
         merged["uncapped_weight"] = check_uncapped_weight(merged["uncapped_weight"])
         merged["cap_eta_down"] = check_cap_eta_down(merged["cap_eta_down"])
+        merged["cap_eta_down_steps"] = check_cap_eta_down_steps(merged["cap_eta_down_steps"], merged["cap_eta_down"])
         for key in _RISK_ARGUMENTS:
             kwargs.pop(key, None)
         if not resume:
@@ -245,7 +251,10 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             )
         assert isinstance(self.min_cap, float), "an estimated min_cap is resolved in _setup_learn"
         self.last_var = var(returns, self.cvar_alpha)
-        self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap, self.cap_eta_down)
+        # load() gives models saved before cap_eta_down_steps existed its default None.
+        steps = getattr(self, "cap_eta_down_steps", None)
+        eta_down = self.cap_eta_down if steps is None or self.num_timesteps <= steps else None
+        self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap, eta_down)
 
 
 class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
@@ -299,6 +308,12 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
         that many episodes share, ``cap_eta=1`` and a smaller ``cap_eta_down``, the cap takes a few updates to come
         down to the VaR and then follows it up at once: an exit from such a plateau, where the capped objective and the
         CVaR are flat (the reference code's continuous-maze guard; ``benchmarks/results/study.md``). Not in the paper.
+    :param cap_eta_down_steps: Env steps (``num_timesteps``) for which ``cap_eta_down`` applies: the cap updates after
+        rollouts that end at or before this many steps use it, later ones ``cap_eta`` both ways. ``None`` (the
+        default): all of training. An integer ``>= 1``, and only with a ``cap_eta_down``. A slow descent is an exit
+        from a plateau at the start of training; later, a cap that goes up faster than it comes down sits above the
+        batch VaR (by 0.1-0.35 on the reference guard's continuous maze), a less risk-averse objective. Not in the
+        paper.
     :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
         ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
         ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.

@@ -33,5 +33,6 @@ class MaskableCappedPPO(ReturnCappingMixin, TrainingOptionsMixin, MaskablePPO): 
     :param min_cap_episode_step_limit: See :class:`~sb3_cvar.CappedPPO`.
     :param uncapped_weight: See :class:`~sb3_cvar.CappedPPO`.
     :param cap_eta_down: See :class:`~sb3_cvar.CappedPPO`.
+    :param cap_eta_down_steps: See :class:`~sb3_cvar.CappedPPO`.
     :param ppo_kwargs: Every other argument of :class:`sb3_contrib.MaskablePPO`, with its defaults.
     """

@@ -11,6 +11,7 @@ __all__ = [
     "MIN_CAP_ESTIMATES",
     "adjusted_rewards",
     "check_cap_eta_down",
+    "check_cap_eta_down_steps",
     "check_cap_params",
     "check_min_cap_estimate",
     "check_uncapped_weight",
@@ -82,6 +83,25 @@ def check_cap_eta_down(value: Any) -> float | None:
     :raises ValueError: Naming the parameter and its accepted range.
     """
     return None if value is None else _step_size(value, "cap_eta_down", "None or ")
+
+
+def check_cap_eta_down_steps(value: Any, cap_eta_down: float | None) -> int | None:
+    """
+    :param value: ``cap_eta_down_steps``: ``None``, or an integer ``>= 1`` (env steps).
+    :param cap_eta_down: The checked ``cap_eta_down`` it limits; it must not be ``None`` when ``value`` is given.
+    :return: The value as an int (or ``None``).
+    :raises ValueError: Naming the parameter and its accepted range, or the missing ``cap_eta_down``.
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"cap_eta_down_steps must be None or an integer >= 1 (env steps), got {value!r}")
+    if cap_eta_down is None:
+        raise ValueError(
+            f"cap_eta_down_steps={value!r} limits cap_eta_down, which is None (the paper's rule, cap_eta both ways): "
+            "give cap_eta_down too, or leave cap_eta_down_steps None"
+        )
+    return int(value)
 
 
 def _step_size(value: Any, name: str, alternatives: str = "") -> float:
