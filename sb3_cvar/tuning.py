@@ -523,10 +523,8 @@ class CVaRTrialEvalCallback(_zoo_trial_eval_callback()):  # type: ignore[misc]
         self.logger.record("eval/var", value_at_risk)
         self.logger.record("eval/mean_reward", mean)
         if self.verbose >= 1:
-            print(
-                f"Trial {self.trial.number}, num_timesteps={self.num_timesteps}: CVaR_{self.alpha:g}={value:.4g} "
-                f"VaR={value_at_risk:.4g} mean={mean:.4g} ({len(returns)} episodes)"
-            )
+            print(f"Trial {self.trial.number}, num_timesteps={self.num_timesteps}: CVaR_{self.alpha:g}={value:.4g} "
+                  f"VaR={value_at_risk:.4g} mean={mean:.4g} ({len(returns)} episodes)")
         self.eval_idx += 1
         self.trial.report(value, self.eval_idx)
         if self.trial.should_prune():

@@ -47,6 +47,7 @@ class ScriptedRewardEnv(gym.Env):
         return self._obs(), reward, self.t >= len(rewards), False, {}
 
 
+
 class MaskedScriptedEnv(ScriptedRewardEnv):
     """
     A :class:`ScriptedRewardEnv` with three actions and sb3-contrib's ``action_masks()``: action 0 and 2 are always

@@ -271,16 +271,8 @@ def test_non_finite_reward_names_env_and_step() -> None:
 @pytest.mark.parametrize("algo", [CVaRPG, MaskableCVaRPG])
 def test_save_load_round_trip(tmp_path: Path, algo: type[CVaRPG]) -> None:
     masked = algo is MaskableCVaRPG
-    model = algo(
-        "MlpPolicy",
-        make_env(masked=masked),
-        n_steps=16,
-        batch_size=8,
-        n_epochs=2,
-        cvar_alpha=0.35,
-        seed=1,
-        policy_kwargs=dict(net_arch=[8]),
-    )
+    model = algo("MlpPolicy", make_env(masked=masked), n_steps=16, batch_size=8, n_epochs=2, cvar_alpha=0.35, seed=1,
+                 policy_kwargs=dict(net_arch=[8]))
     model.learn(64)
     model.save(tmp_path / "cvar_pg.zip")
     loaded = algo.load(tmp_path / "cvar_pg.zip", env=make_env(masked=masked))
@@ -315,16 +307,8 @@ def _betting_cvar(model: CVaRPG, n_episodes: int = 1000, seed: int = 123) -> flo
     return cvar(returns, 0.2)
 
 
-BETTING_SMOKE = dict(
-    n_steps=250,
-    batch_size=256,
-    n_epochs=5,
-    learning_rate=3e-3,
-    max_grad_norm=1.0,
-    cvar_alpha=0.2,
-    seed=0,
-    policy_kwargs=dict(net_arch=[32]),
-)
+BETTING_SMOKE = dict(n_steps=250, batch_size=256, n_epochs=5, learning_rate=3e-3, max_grad_norm=1.0, cvar_alpha=0.2,
+                     seed=0, policy_kwargs=dict(net_arch=[32]))
 
 
 @pytest.mark.slow

@@ -57,16 +57,8 @@ def tiny_env(**kwargs: Any) -> DummyVecEnv:
 @pytest.fixture
 def risk_neutral_zip(tmp_path: Path) -> Path:
     """A small PPO, trained a little so that its policy is not uniform."""
-    ppo = PPO(
-        "MlpPolicy",
-        tiny_env(),
-        n_steps=32,
-        batch_size=16,
-        n_epochs=2,
-        learning_rate=3e-3,
-        seed=3,
-        policy_kwargs=dict(net_arch=[8]),
-    )
+    ppo = PPO("MlpPolicy", tiny_env(), n_steps=32, batch_size=16, n_epochs=2, learning_rate=3e-3, seed=3,
+              policy_kwargs=dict(net_arch=[8]))
     ppo.learn(64)
     path = tmp_path / "risk_neutral.zip"
     ppo.save(path)
@@ -74,15 +66,8 @@ def risk_neutral_zip(tmp_path: Path) -> Path:
 
 
 def mix_model(path: Path, env: DummyVecEnv | None = None, **kwargs: Any) -> MixCVaRPG:
-    settings: dict[str, Any] = dict(
-        n_steps=32,
-        batch_size=8,
-        n_epochs=2,
-        learning_rate=1e-2,
-        cvar_alpha=0.5,
-        seed=0,
-        policy_kwargs=dict(net_arch=[16], weight_net_arch=[8]),
-    )
+    settings: dict[str, Any] = dict(n_steps=32, batch_size=8, n_epochs=2, learning_rate=1e-2, cvar_alpha=0.5, seed=0,
+                                    policy_kwargs=dict(net_arch=[16], weight_net_arch=[8]))
     settings.update(kwargs)
     return MixCVaRPG("MlpPolicy", env or tiny_env(), risk_neutral_model=str(path), **settings)
 
@@ -159,10 +144,8 @@ def test_unreadable_risk_neutral_model_is_a_clear_error(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("env_kwargs", "message"),
-    [
-        (dict(n_actions=4), "has action space Discrete\\(3\\), but the env's action space is Discrete\\(4\\)"),
-        (dict(obs_dim=3), "has observation space Box.*but the env's observation space is Box"),
-    ],
+    [(dict(n_actions=4), "has action space Discrete\\(3\\), but the env's action space is Discrete\\(4\\)"),
+     (dict(obs_dim=3), "has observation space Box.*but the env's observation space is Box")],
 )
 def test_space_mismatch_names_risk_neutral_model(risk_neutral_zip: Path, env_kwargs: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError, match=f"risk_neutral_model .*risk_neutral.zip' {message}"):
@@ -194,23 +177,11 @@ def test_learns_the_betting_games_never_lose_behaviour_better_than_chance(tmp_pa
     """
     betting = make_vec_env("CappedBetting-v0", n_envs=4, seed=0)
     PPO("MlpPolicy", betting, seed=0, policy_kwargs=dict(net_arch=[32])).save(tmp_path / "rn.zip")
-    settings: dict[str, Any] = dict(
-        n_steps=250,
-        batch_size=256,
-        n_epochs=5,
-        learning_rate=3e-3,
-        max_grad_norm=1.0,
-        cvar_alpha=0.2,
-        seed=0,
-        policy_kwargs=dict(net_arch=[32]),
-    )
+    settings: dict[str, Any] = dict(n_steps=250, batch_size=256, n_epochs=5, learning_rate=3e-3, max_grad_norm=1.0,
+                                    cvar_alpha=0.2, seed=0, policy_kwargs=dict(net_arch=[32]))
     untrained = MixCVaRPG("MlpPolicy", betting, risk_neutral_model=str(tmp_path / "rn.zip"), **settings)
-    trained = MixCVaRPG(
-        "MlpPolicy",
-        make_vec_env("CappedBetting-v0", n_envs=4, seed=0),
-        risk_neutral_model=str(tmp_path / "rn.zip"),
-        **settings,
-    ).learn(30_000)
+    trained = MixCVaRPG("MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=4, seed=0),
+                        risk_neutral_model=str(tmp_path / "rn.zip"), **settings).learn(30_000)
     before, after = _betting_cvar(untrained), _betting_cvar(trained)
     assert before < -12
     assert after > before + 4, (before, after)
@@ -219,14 +190,8 @@ def test_learns_the_betting_games_never_lose_behaviour_better_than_chance(tmp_pa
 @pytest.mark.slow
 def test_rl_zoo_trains_mix_cvar_pg(tmp_path: Path) -> None:
     # mix_cvar_pg.yml has a `default:` row, so only the risk-neutral model and small sizes come from -params.
-    ppo = PPO(
-        "MlpPolicy",
-        make_vec_env("CappedBetting-v0", n_envs=1),
-        n_steps=64,
-        batch_size=32,
-        n_epochs=1,
-        policy_kwargs=dict(net_arch=[8]),
-    )
+    ppo = PPO("MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=1), n_steps=64, batch_size=32, n_epochs=1,
+              policy_kwargs=dict(net_arch=[8]))
     ppo.save(tmp_path / "rn.zip")
     params = [f"risk_neutral_model:'{tmp_path / 'rn.zip'}'", "n_envs:2", "n_steps:500", "batch_size:50", "n_epochs:1",
               "policy_kwargs:dict(net_arch=[16])"]  # fmt: skip

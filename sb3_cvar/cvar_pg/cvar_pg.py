@@ -38,6 +38,7 @@ __all__ = [
 ]
 
 
+
 class EpisodeWeights(NamedTuple):
     """
     The per-transition factors of Equation 6 for one rollout.
@@ -369,3 +370,4 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+

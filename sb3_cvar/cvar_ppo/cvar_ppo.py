@@ -25,6 +25,7 @@ from sb3_cvar.common.validation import check_raw_rewards
 __all__ = ["CVaRPPO", "CVaRPPOMixin", "worst_episode_mask"]
 
 
+
 def worst_episode_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> np.ndarray:
     """
     Transitions of the worst-α episodes that finished in a rollout (paper Appendix A, Equation 9).
