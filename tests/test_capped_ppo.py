@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -228,6 +229,18 @@ def test_cap_update_exact_value_after_one_rollout() -> None:
     assert model.cap == pytest.approx(-1.25 + 0.25 * (1.0 - -1.25))
 
 
+def _caps_after_two_rollouts(**cap_kwargs: Any) -> tuple[float, float]:
+    """The cap after each of two 8-step rollouts whose returns are -3, 1, 5, 9 (VaR_0.5 = 1), min_cap -10."""
+    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
+    model = CappedPPO(
+        "MlpPolicy", scripted_vec_env(scripts), cvar_alpha=0.5, min_cap=-10.0, n_steps=2, batch_size=8, **cap_kwargs, **TINY
+    )
+    model.learn(8)
+    first = model.cap
+    model.learn(8, reset_num_timesteps=False)
+    return first, model.cap
+
+
 @pytest.mark.parametrize(
     ("initial_cap", "cap_eta", "cap_eta_down", "caps"),
     [
@@ -242,24 +255,8 @@ def test_cap_update_exact_value_after_one_rollout() -> None:
 def test_cap_eta_down_is_the_step_only_when_the_var_is_below_the_cap(
     initial_cap: float, cap_eta: float, cap_eta_down: float | None, caps: tuple[float, float]
 ) -> None:
-    # Returns -3, 1, 5, 9 in every rollout: VaR_0.5 = 1.
-    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
-    model = CappedPPO(
-        "MlpPolicy",
-        scripted_vec_env(scripts),
-        cvar_alpha=0.5,
-        cap_eta=cap_eta,
-        cap_eta_down=cap_eta_down,
-        min_cap=-10.0,
-        initial_cap=initial_cap,
-        n_steps=2,
-        batch_size=8,
-        **TINY,
-    )
-    model.learn(8)
-    assert model.cap == pytest.approx(caps[0])
-    model.learn(8, reset_num_timesteps=False)
-    assert model.cap == pytest.approx(caps[1])
+    kwargs = dict(initial_cap=initial_cap, cap_eta=cap_eta, cap_eta_down=cap_eta_down)
+    assert _caps_after_two_rollouts(**kwargs) == pytest.approx(caps)
 
 
 @pytest.mark.parametrize(
@@ -278,25 +275,8 @@ def test_cap_eta_down_is_the_step_only_when_the_var_is_below_the_cap(
 def test_cap_eta_down_applies_for_cap_eta_down_steps_env_steps(
     cap_eta_down_steps: int | None, caps: tuple[float, float]
 ) -> None:
-    # Returns -3, 1, 5, 9 in every rollout: VaR_0.5 = 1.
-    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
-    model = CappedPPO(
-        "MlpPolicy",
-        scripted_vec_env(scripts),
-        cvar_alpha=0.5,
-        cap_eta=1.0,
-        cap_eta_down=0.25,
-        cap_eta_down_steps=cap_eta_down_steps,
-        min_cap=-10.0,
-        initial_cap=9.0,
-        n_steps=2,
-        batch_size=8,
-        **TINY,
-    )
-    model.learn(8)
-    assert model.cap == pytest.approx(caps[0])
-    model.learn(8, reset_num_timesteps=False)
-    assert model.cap == pytest.approx(caps[1])
+    kwargs = dict(initial_cap=9.0, cap_eta=1.0, cap_eta_down=0.25, cap_eta_down_steps=cap_eta_down_steps)
+    assert _caps_after_two_rollouts(**kwargs) == pytest.approx(caps)
 
 
 def test_cap_eta_down_steps_survives_save_load_and_is_checked_on_load(tmp_path) -> None:
