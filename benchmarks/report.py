@@ -13,13 +13,15 @@ import pandas as pd
 
 from benchmarks.figures import ALGO_LABELS
 from benchmarks.logs import RunLogs
-from benchmarks.run_grid import REPO_ROOT
+from benchmarks.run_grid import REPO_ROOT, yaml_rows
 from benchmarks.stats import LAST_K, SMOOTHING
 from benchmarks.summary import PAPER_CODE_REFERENCE, PAPER_CODE_STEPS_PER_S
 
 __all__ = ["RESULTS_MD", "speed_lines", "write_results_md"]
 
 RESULTS_MD = REPO_ROOT / "benchmarks" / "RESULTS.md"
+#: Epochs per update in the paper's code at the betting game's appendix settings (the speed comparison's baseline).
+_PAPER_EPOCHS = 5
 
 
 def speed_lines(summary: pd.DataFrame) -> list[str]:
@@ -29,12 +31,20 @@ def speed_lines(summary: pd.DataFrame) -> list[str]:
 
     :param summary: Per-run summary rows.
     """
+    row = yaml_rows("capped_ppo")["CappedBetting-v0"]
+    epochs = int(row.get("n_epochs", 10))
+    if epochs == _PAPER_EPOCHS:
+        epochs_text = f"{epochs} epochs, as the paper's code"
+    else:
+        # The shipped row's epochs come from the study (results/study.md); more epochs cost more per env step.
+        ratio = epochs / _PAPER_EPOCHS
+        epochs_text = f"{epochs} epochs where the paper's code runs {_PAPER_EPOCHS}, so {ratio:g}x its gradient steps"
     lines = [
         "## Speed against the paper's code",
         "",
         f"The paper's public implementation (TorchRL, one env copy, its own PPO) does about {PAPER_CODE_STEPS_PER_S:.0f} env",
         "steps/s per core on this kind of machine at the betting game's appendix settings (issue 5's measurement; its",
-        "code is not run here). Ours, same hyperparameters (5000 steps per update, 5 epochs, batch 50, 256-256 ReLU),",
+        f"code is not run here). Ours, the shipped row (5000 steps per update, batch 50, 256-256 ReLU; {epochs_text}),",
         "10 env copies, one process and one thread per run: env steps per CPU second of the whole run (start-up,",
         "rollouts and updates). Final CVaR: the mean of the last 10 updates' batch CVaR, per seed; the paper code's",
         "values are single unseeded runs after 1M steps.",
