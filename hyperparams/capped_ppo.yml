@@ -11,7 +11,9 @@ CappedBetting-v0:
   n_envs: 10
   n_steps: 500            # 10 * 500 = 5000 env steps per update
   batch_size: 50
-  n_epochs: 5
+  # The paper's 5 epochs, doubled (study arm eta_1_lin_lr_ep_10): over 5 seeds 4.72 at p = 0.8 against 3.66 with 5,
+  # and 19.63 at p = 0.88 against 19.24 (benchmarks/results/study.md); an update costs about twice as much.
+  n_epochs: 10
   policy: "MlpPolicy"
   gamma: 0.99
   gae_lambda: 0.95
