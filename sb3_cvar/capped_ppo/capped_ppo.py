@@ -251,8 +251,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             )
         assert isinstance(self.min_cap, float), "an estimated min_cap is resolved in _setup_learn"
         self.last_var = var(returns, self.cvar_alpha)
-        # load() gives models saved before cap_eta_down_steps existed its default None.
-        steps = getattr(self, "cap_eta_down_steps", None)
+        steps = self.cap_eta_down_steps
         eta_down = self.cap_eta_down if steps is None or self.num_timesteps <= steps else None
         self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap, eta_down)
 

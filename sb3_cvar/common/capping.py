@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_cvar.common.validation import is_positive_int
+
 __all__ = [
     "MIN_CAP_ESTIMATES",
     "adjusted_rewards",
@@ -94,7 +96,7 @@ def check_cap_eta_down_steps(value: Any, cap_eta_down: float | None) -> int | No
     """
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_positive_int(value):
         raise ValueError(f"cap_eta_down_steps must be None or an integer >= 1 (env steps), got {value!r}")
     if cap_eta_down is None:
         raise ValueError(
@@ -157,7 +159,7 @@ def check_min_cap_estimate(min_cap: Any, initial_cap: Any, min_cap_policy: Any, 
     :param min_cap_episodes: Positive integer.
     :raises ValueError: Naming the offending parameter.
     """
-    if isinstance(min_cap_episodes, bool) or not isinstance(min_cap_episodes, (int, np.integer)) or min_cap_episodes < 1:
+    if not is_positive_int(min_cap_episodes):
         raise ValueError(f"min_cap_episodes must be a positive integer, got {min_cap_episodes!r}")
     if not isinstance(min_cap, str):
         return

@@ -8,6 +8,7 @@ import warnings
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium.wrappers import ClipReward, NormalizeReward, TransformReward
 from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.env_util import is_wrapped
@@ -22,9 +23,18 @@ __all__ = [
     "check_model_kind",
     "check_no_reward_normalization",
     "check_raw_rewards",
+    "is_positive_int",
     "read_model_data",
     "saved_model_kind",
 ]
+
+
+def is_positive_int(value: Any) -> bool:
+    """
+    :param value: Any value.
+    :return: Whether it is an integer ``>= 1`` (Python or NumPy; ``bool`` is not an integer here).
+    """
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
 
 
 def check_no_reward_normalization(vec_normalize_env: VecNormalize | None, algo: str) -> None:

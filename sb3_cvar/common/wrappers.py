@@ -10,6 +10,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
+from sb3_cvar.common.validation import is_positive_int
+
 __all__ = [
     "DEFAULT_EPISODE_STEP_LIMIT",
     "DEFAULT_RETURN_SCALE",
@@ -105,7 +107,7 @@ def check_episode_step_limit(value: Any, name: str) -> int | None:
     """
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_positive_int(value):
         raise ValueError(f"{name} must be an integer >= 1 or None (no limit), got {value!r}")
     return int(value)
 

@@ -23,7 +23,7 @@ from sb3_cvar.common.buffers import (
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
-from sb3_cvar.common.validation import check_raw_rewards
+from sb3_cvar.common.validation import check_raw_rewards, is_positive_int
 
 __all__ = [
     "CVaRPG",
@@ -165,7 +165,7 @@ class MaskableCVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, MaskableMaskedDictRo
 
 
 def _check_positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_positive_int(value):
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     return int(value)
 
