@@ -32,7 +32,7 @@ def speed_lines(summary: pd.DataFrame) -> list[str]:
     :param summary: Per-run summary rows.
     """
     row = yaml_rows("capped_ppo")["CappedBetting-v0"]
-    epochs = int(row.get("n_epochs", 10))
+    epochs = int(row.get("n_epochs", 10))  # a row without n_epochs trains with SB3 PPO's default, 10
     if epochs == _PAPER_EPOCHS:
         epochs_text = f"{epochs} epochs, as the paper's code"
     else:
