@@ -32,6 +32,12 @@ screened at p = 0.88 on seeds 0-1 by the exact CVaR_0.2 of the final stochastic 
 free of the batch figure's sampling noise); the best is run on seeds 2-4 and at p = 0.8 only if it beats
 ``eta_1_lin_lr``'s 18.98 there (19.01, 18.95), and is shipped by the third session's rule.
 
+Sixth session (written before its runs; the fifth session's runs are not on disk, only their committed rows). The
+fifth session's rules stand, against the shipped rows' committed figures. Betting: a new arm is screened at p = 0.88 on
+seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy and goes on to seeds 2-4 and p = 0.8 only if it beats
+``eta_1_lin_lr_ep_10``'s 20.41 there (19.85, 20.97). Continuous maze: an arm is screened on the reference guard's
+seeds 0-2 and goes on only if its mean there beats the shipped row's −7.94 (−8.20, −9.50, −6.12) with 3/3 ≥ −20.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -237,6 +243,20 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10"),
     ),
     "eta_1_lin_lr_3e-3": ("cap step η 1, linear lr decay from 3e-3", ("cap_eta:1.0", "learning_rate:'lin_3e-3'")),
+    # Added in the sixth session: 5 to 10 epochs lifted the exact p = 0.88 CVaR from 18.98 to 20.41 on seeds 0-1, and
+    # the greedy policies still score 1.4 more than the stochastic ones: PPO's clip range bounds how far one update
+    # sharpens the policy, so a wider one at the shipped 10 epochs.
+    "eta_1_lin_lr_ep_10_clip_0.3": (
+        "cap step η 1, linear lr decay, 10 epochs, clip range 0.3",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "clip_range:0.3"),
+    ),
+    # Added in the sixth session for the continuous maze: the reference guard's low windows are updates where a few
+    # tail episodes wander (the policy is still random there), and on the betting game twice the epochs per batch gave
+    # sharper final policies; target_kl 0.02 still bounds each update.
+    "rfk_ic_0_down_0.5_ep_10": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, 10 epochs",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "n_epochs:10"),
+    ),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (
         "reference_floor_kl, linear lr decay",
