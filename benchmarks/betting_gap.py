@@ -17,7 +17,9 @@ that rule where VaR − cap = 0; at the optimal VaR the capped optimum is CVaR-o
     python -m benchmarks.betting_gap benchmarks/runs/study/sb3_default benchmarks/runs/study/reward_scale
     python -m benchmarks.betting_gap          # the cap map alone
 
-The Markdown printed (and written) has the per-seed table, then the cap map. ``--update-results`` writes
+The Markdown printed (and written) has the per-seed table, then the cap map. The per-seed table is the committed
+``benchmarks/results/betting_gap.csv`` with the given folders' runs added (a run replaces the row of the same folder
+name, win probability and seed), so a session with only its own runs on disk extends it. ``--update-results`` writes
 ``benchmarks/results/betting_gap.{csv,md}`` and ``benchmarks/results/betting_cap_map.csv``; it needs run folders
 (the Markdown holds both tables).
 """
@@ -32,12 +34,14 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.metrics import discover
+from benchmarks.metrics import discover, merge_rows
 from benchmarks.run_grid import REPO_ROOT
 from sb3_cvar import CappedPPO
 from sb3_cvar.exact import OptimalCVaR, capped_optimum, optimal_cvar, return_distribution
 
 ENV = "CappedBetting-v0"
+#: The columns that name a row of ``results/betting_gap.csv``: a run folder's runs at one win probability and seed.
+GAP_KEY = ("runs", "win_prob", "seed")
 ALPHA = 0.2
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 #: The cap map's win probabilities, and its caps (the optimal VaR_α of each win probability is added).
@@ -195,10 +199,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     lines: list[str] = []
     table = None
     if args.roots:
-        table = analyse(args.roots)
-        if table.empty:
+        new = analyse(args.roots)
+        if new.empty:
             print("no finished CappedPPO betting runs found")
             return 1
+        committed = RESULTS_DIR / "betting_gap.csv"
+        table = merge_rows(pd.read_csv(committed) if committed.is_file() else pd.DataFrame(), new, GAP_KEY)
         lines += [*markdown(table), ""]
     caps = cap_map()
     text = "\n".join([*lines, *cap_map_markdown(caps)]) + "\n"

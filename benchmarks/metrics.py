@@ -113,20 +113,25 @@ RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 RUN_KEY = ["env", "algo", "variant", "seed"]
 
 
-def merge_rows(committed: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
+def merge_rows(committed: pd.DataFrame, new: pd.DataFrame, key: Sequence[str] = tuple(RUN_KEY)) -> pd.DataFrame:
     """
-    The committed rows with those of re-run runs replaced by the new ones (a run is named by ``RUN_KEY``).
+    The committed rows with those of re-run runs replaced by the new ones (a run is named by ``key``).
 
-    :param committed: Rows read from the committed CSV.
+    :param committed: Rows read from the committed CSV (empty: the new rows alone).
     :param new: Rows of the runs on disk.
-    :return: The merged rows, sorted by ``RUN_KEY`` (and ``update`` for curves).
+    :param key: The columns that name a run (``RUN_KEY`` for the grid; the study adds ``arm``).
+    :return: The merged rows in the committed CSV's columns, sorted by ``key`` (and ``update`` for curves).
     """
     if new.empty:
         return committed
-    new_keys = set(map(tuple, new[RUN_KEY].astype(str).to_numpy()))
-    kept = committed[[tuple(key) not in new_keys for key in committed[RUN_KEY].astype(str).to_numpy()]]
-    merged = pd.concat([kept, new[committed.columns.intersection(new.columns)]], ignore_index=True)
-    order = [*RUN_KEY, "update"] if "update" in merged.columns else RUN_KEY
+    if committed.empty:
+        committed = pd.DataFrame(columns=new.columns)
+    key = list(key)
+    new_keys = set(map(tuple, new[key].astype(str).to_numpy()))
+    kept = committed[[tuple(row) not in new_keys for row in committed[key].astype(str).to_numpy()]]
+    parts = [frame for frame in (kept, new[committed.columns.intersection(new.columns)]) if not frame.empty]
+    merged = pd.concat(parts, ignore_index=True)
+    order = [*key, "update"] if "update" in merged.columns else key
     return merged.sort_values(order, ignore_index=True)
 
 

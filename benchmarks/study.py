@@ -62,11 +62,24 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.logs import RunLogs, discover
-from benchmarks.metrics import collect, t_interval
+from benchmarks.metrics import RUN_KEY, collect, merge_rows, t_interval
 from benchmarks.run_grid import DEFAULT_RUNS_DIR, REPO_ROOT, Run, is_done, run_one, yaml_rows
 from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
-__all__ = ["ARMS", "SB3_TRAINING", "TARGETS", "arm_params", "config_mismatch", "main", "promote", "study_tables"]
+__all__ = [
+    "ARMS",
+    "SB3_TRAINING",
+    "STUDY_COLUMNS",
+    "STUDY_KEY",
+    "TARGETS",
+    "arm_params",
+    "committed_collapse_section",
+    "committed_tables",
+    "config_mismatch",
+    "main",
+    "promote",
+    "study_tables",
+]
 
 STUDY_DIR = REPO_ROOT / "benchmarks" / "runs" / "study"
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
@@ -362,6 +375,56 @@ def study_tables(study_dir: Path = STUDY_DIR) -> tuple[pd.DataFrame, pd.DataFram
     return pd.concat(summaries, ignore_index=True), pd.concat(curves, ignore_index=True)
 
 
+#: The columns of ``results/study.csv`` (one row per run).
+STUDY_COLUMNS = ["arm", "env", "variant", "algo", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar",
+                 "final_eval_cvar", "optimum", "steps_per_cpu_s"]  # fmt: skip
+#: The columns that name a study run (the grid's ``RUN_KEY`` plus the arm), and a collapse-table row.
+STUDY_KEY = ["arm", *RUN_KEY]
+COLLAPSE_KEY = ["arm", "algo", "seed"]
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    return pd.read_csv(path) if path.is_file() else pd.DataFrame()
+
+
+def committed_tables(
+    results_dir: Path, summary: pd.DataFrame, curves: pd.DataFrame, collapse_rows: pd.DataFrame
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """
+    The study's rows on disk added to the committed ones, so that a session with only its own runs on disk (a fresh
+    clone has none: runs are not committed) extends the tables instead of replacing them. A run on disk replaces
+    the committed row of the same arm, env, algo, variant and seed.
+
+    :param results_dir: Folder of the committed ``study.csv``, ``study_curves.csv`` and ``study_collapses.csv``.
+    :param summary: :func:`study_tables`' summary of the runs on disk.
+    :param curves: Its per-update curves.
+    :param collapse_rows: :func:`collapses` of the runs on disk.
+    :return: ``(summary, curves, collapses)``, merged; the summary in :data:`STUDY_COLUMNS`.
+    """
+    new_summary = summary[STUDY_COLUMNS] if not summary.empty else summary
+    return (
+        merge_rows(_read_csv(results_dir / "study.csv"), new_summary, STUDY_KEY),
+        merge_rows(_read_csv(results_dir / "study_curves.csv"), curves, STUDY_KEY),
+        merge_rows(_read_csv(results_dir / "study_collapses.csv"), collapse_rows, COLLAPSE_KEY),
+    )
+
+
+def committed_collapse_section(study_md: Path | None = None) -> list[str]:
+    """
+    The collapse section of the committed ``study.md``, for when no run it was computed from is on disk and no
+    ``study_collapses.csv`` holds its rows (the runs of the sessions before that file existed).
+
+    :param study_md: The committed Markdown (``results/study.md`` when ``None``).
+    :return: Its lines from the collapse heading on (empty if it has none).
+    """
+    path = RESULTS_DIR / "study.md" if study_md is None else study_md
+    lines = path.read_text().splitlines() if path.is_file() else []
+    start = next((i for i, line in enumerate(lines) if line.startswith("## Where runs lose the optimal route")), None)
+    if start is None:
+        return []
+    return lines[start:] if lines[-1] == "" else [*lines[start:], ""]
+
+
 def sb3_log_rows(path: Path) -> list[dict[str, float]]:
     """
     The SB3 logger tables a run printed (RL Zoo's ``verbose=1`` stdout, kept by ``run_grid`` as ``train.log``).
@@ -518,17 +581,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                 failures += record.get("returncode") not in (0, None)
                 print(f"{arm} {run.env} {run.variant} seed {run.seed}: rc={record.get('returncode')} "
                       f"in {record.get('wall_time_s', 0):.0f}s", flush=True)  # fmt: skip
-    summary, curves = study_tables()
+    summary, curves, collapse_rows = committed_tables(RESULTS_DIR, *study_tables(), collapses())
     if summary.empty:
         print("no finished study runs yet")
         return 1 if failures else 0
-    text = "\n".join(markdown(summary) + collapse_markdown(collapses())) + "\n"
+    collapse_lines = collapse_markdown(collapse_rows) if not collapse_rows.empty else committed_collapse_section()
+    text = "\n".join(markdown(summary) + collapse_lines) + "\n"
     print(text)
     if args.update_results:
-        columns = ["arm", "env", "variant", "algo", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar",
-                   "final_eval_cvar", "optimum", "steps_per_cpu_s"]  # fmt: skip
-        summary[columns].sort_values(["env", "variant", "algo", "arm", "seed"]).to_csv(RESULTS_DIR / "study.csv", index=False)
+        summary.sort_values(["env", "variant", "algo", "arm", "seed"]).to_csv(RESULTS_DIR / "study.csv", index=False)
         curves.to_csv(RESULTS_DIR / "study_curves.csv", index=False, float_format="%.6g")
+        if not collapse_rows.empty:
+            collapse_rows.to_csv(RESULTS_DIR / "study_collapses.csv", index=False, float_format="%.6g")
         (RESULTS_DIR / "study.md").write_text(text)
     return 1 if failures else 0
 

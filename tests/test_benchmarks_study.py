@@ -10,7 +10,17 @@ import pandas as pd
 import yaml
 from rl_zoo3.utils import StoreDict
 
-from benchmarks.study import ARMS, TARGETS, arm_params, config_mismatch, markdown, promote
+from benchmarks.study import (
+    ARMS,
+    STUDY_COLUMNS,
+    TARGETS,
+    arm_params,
+    committed_collapse_section,
+    committed_tables,
+    config_mismatch,
+    markdown,
+    promote,
+)
 from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
 
@@ -90,3 +100,35 @@ def test_promote_copies_only_runs_of_the_shipped_row(tmp_path: Path) -> None:
     assert written == [stale]
     assert (stale / "done.json").is_file() and not (stale / "old.txt").exists()
     assert not (runs_dir / env / algo / "default" / "seed_1").exists()
+
+
+def _study_row(arm: str, seed: int, value: float) -> dict:
+    row = {column: 0.0 for column in STUDY_COLUMNS}
+    return {**row, "arm": arm, "env": "E", "variant": "default", "algo": "a", "seed": seed, "last10_batch_cvar": value}
+
+
+def test_committed_tables_extend_the_committed_study_with_the_runs_on_disk(tmp_path: Path) -> None:
+    # A fresh clone has no runs: its session's runs must add to the committed rows, not replace the table.
+    pd.DataFrame([_study_row("x", 0, 1.0), _study_row("x", 1, 2.0), _study_row("y", 0, 3.0)]).to_csv(
+        tmp_path / "study.csv", index=False
+    )
+    curve = {"env": "E", "algo": "a", "variant": "default", "seed": 0, "update": 0, "batch_cvar": 1.0}
+    pd.DataFrame([{**curve, "arm": "x"}]).to_csv(tmp_path / "study_curves.csv", index=False)
+    on_disk = pd.DataFrame([{**_study_row("x", 1, 20.0), "not_a_study_column": 5}, _study_row("z", 0, 30.0)])
+    curves = pd.DataFrame([{**curve, "arm": "z", "batch_cvar": 30.0}])
+    summary, merged_curves, collapse_rows = committed_tables(tmp_path, on_disk, curves, pd.DataFrame())
+    assert list(summary.columns) == STUDY_COLUMNS
+    assert summary.set_index(["arm", "seed"])["last10_batch_cvar"].to_dict() == {
+        ("x", 0): 1.0, ("x", 1): 20.0, ("y", 0): 3.0, ("z", 0): 30.0}  # fmt: skip
+    assert merged_curves.set_index("arm")["batch_cvar"].to_dict() == {"x": 1.0, "z": 30.0}
+    assert collapse_rows.empty
+
+
+def test_committed_collapse_section_is_kept_when_its_runs_are_gone(tmp_path: Path) -> None:
+    text = "# Study\n\n## E (default), a\n\n| row |\n\n## Where runs lose the optimal route (E)\n\n| arm |\n| x |\n"
+    (tmp_path / "study.md").write_text(text)
+    section = committed_collapse_section(tmp_path / "study.md")
+    assert section == ["## Where runs lose the optimal route (E)", "", "| arm |", "| x |", ""]
+    assert "\n".join(["# Study", *section]).endswith("| x |\n")
+    (tmp_path / "none.md").write_text("# Study\n")
+    assert committed_collapse_section(tmp_path / "none.md") == []
