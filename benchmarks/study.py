@@ -37,6 +37,8 @@ fifth session's rules stand, against the shipped rows' committed figures. Bettin
 seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy and goes on to seeds 2-4 and p = 0.8 only if it beats
 ``eta_1_lin_lr_ep_10``'s 20.41 there (19.85, 20.97). Continuous maze: an arm is screened on the reference guard's
 seeds 0-2 and goes on only if its mean there beats the shipped row's −7.94 (−8.20, −9.50, −6.12) with 3/3 ≥ −20.
+CVaR-PPO's betting row takes ``lin_lr_ep_10`` (Return Capping's training settings there) if its mean over 3 seeds at
+p = 0.8 is higher than the committed −2.62.
 
 Examples::
 
@@ -263,6 +265,9 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, clip range 0.3",
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "clip_range:0.3"),
     ),
+    # Added in the sixth session for the baselines: Return Capping's betting row trains with 10 epochs and linear lr
+    # decay (eta_1_lin_lr_ep_10), CVaR-PPO's with the paper's 5 epochs and constant rate; the same two settings for it.
+    "lin_lr_ep_10": ("linear lr decay, 10 epochs", ("learning_rate:'lin_1e-3'", "n_epochs:10")),
     # Added in the sixth session for the continuous maze: the reference guard's low windows are updates where a few
     # tail episodes wander (the policy is still random there), and on the betting game twice the epochs per batch gave
     # sharper final policies; target_kl 0.02 still bounds each update.
