@@ -1,0 +1,35 @@
+"""benchmarks.betting_gap: the per-seed table extends the committed one with the runs on disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks import betting_gap
+
+
+def _gap_row(runs: str, seed: int, win_prob: float, cvar: float) -> dict:
+    numbers = dict.fromkeys(("cvar_greedy", "var_stochastic", "mean_stochastic", "final_cap", "cvar_capped_optimum",
+                             "optimal_var", "optimal_cvar"), 1.0)  # fmt: skip
+    return {"runs": runs, "variant": "default", "seed": seed, "win_prob": win_prob, "cvar_stochastic": cvar, **numbers}
+
+
+def test_update_results_adds_new_runs_to_the_committed_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    committed = [_gap_row("old_arm", 0, 0.8, 4.0), _gap_row("new_arm", 0, 0.88, 10.0), _gap_row("new_arm", 0, 0.8, 3.0)]
+    pd.DataFrame(committed).to_csv(tmp_path / "betting_gap.csv", index=False)
+    on_disk = pd.DataFrame([_gap_row("new_arm", 0, 0.88, 20.0), _gap_row("new_arm", 1, 0.88, 21.0)])
+    caps = pd.DataFrame([{"win_prob": 0.8, "cap": cap, "cap_is_optimal_var": False, "var": cap, "cvar": 0.0,
+                          "mean": 0.0, "var_minus_cap": 0.0, "capped_value": 0.0, "optimal_var": 25.0,
+                          "optimal_cvar": 6.9} for cap in (0.0, 30.0)])  # fmt: skip
+    monkeypatch.setattr(betting_gap, "RESULTS_DIR", tmp_path)
+    monkeypatch.setattr(betting_gap, "analyse", lambda roots: on_disk)
+    monkeypatch.setattr(betting_gap, "cap_map", lambda: caps)
+    assert betting_gap.main([str(tmp_path / "new_arm"), "--update-results"]) == 0
+    table = pd.read_csv(tmp_path / "betting_gap.csv")
+    # The re-run (new_arm, 0.88, seed 0) is replaced; the other win probability's row of the same seed is kept.
+    expected = {("new_arm", 0.8, 0): 3.0, ("new_arm", 0.88, 0): 20.0, ("new_arm", 0.88, 1): 21.0, ("old_arm", 0.8, 0): 4.0}
+    assert table.set_index(["runs", "win_prob", "seed"])["cvar_stochastic"].to_dict() == expected
+    text = (tmp_path / "betting_gap.md").read_text()
+    assert "| old_arm | 0.8 | 0 | 4.00 |" in text and "| new_arm | 0.88 | 1 | 21.00 |" in text
