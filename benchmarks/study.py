@@ -265,6 +265,12 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, clip range 0.3",
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "clip_range:0.3"),
     ),
+    # Added in the sixth session for the betting game: its episodes are 6 steps, so Monte Carlo advantages (GAE λ 1)
+    # cost little variance, and they take the critic's bias out of the advantages' sign near the cap.
+    "eta_1_lin_lr_ep_10_lambda_1": (
+        "cap step η 1, linear lr decay, 10 epochs, GAE λ 1",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "gae_lambda:1.0"),
+    ),
     # Added in the sixth session for the baselines: Return Capping's betting row trains with 10 epochs and linear lr
     # decay (eta_1_lin_lr_ep_10), CVaR-PPO's with the paper's 5 epochs and constant rate; the same two settings for it.
     "lin_lr_ep_10": ("linear lr decay, 10 epochs", ("learning_rate:'lin_1e-3'", "n_epochs:10")),
