@@ -271,6 +271,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, GAE λ 1",
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "gae_lambda:1.0"),
     ),
+    # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
+    # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
+    # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for
+    # learning (candidate 1) shrink the value loss by 256² and leave Adam's steps otherwise unchanged.
+    "eta_1_lin_lr_ep_10_scale": (
+        "cap step η 1, linear lr decay, 10 epochs, rewards / 256",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "reward_scale:0.00390625"),
+    ),
     # Added in the sixth session for the baselines: Return Capping's betting row trains with 10 epochs and linear lr
     # decay (eta_1_lin_lr_ep_10), CVaR-PPO's with the paper's 5 epochs and constant rate; the same two settings for it.
     "lin_lr_ep_10": ("linear lr decay, 10 epochs", ("learning_rate:'lin_1e-3'", "n_epochs:10")),
