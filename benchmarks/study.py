@@ -279,6 +279,13 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, rewards / 256",
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "reward_scale:0.00390625"),
     ),
+    # Added after eta_1_lin_lr_ep_10_scale's seeds 0-1 (batch 18.51, 16.59, entropy ~1.0 nats at 500k against
+    # 0.5-0.75 under clip 0.3): the critic's share of the clipped gradient was not what held the policy back. The one
+    # change that lifted the exact CVaR by more than a seed's spread was optimising each batch longer: twice again.
+    "eta_1_lin_lr_ep_20": (
+        "cap step η 1, linear lr decay, 20 epochs",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:20"),
+    ),
     # Added in the sixth session for the baselines: Return Capping's betting row trains with 10 epochs and linear lr
     # decay (eta_1_lin_lr_ep_10), CVaR-PPO's with the paper's 5 epochs and constant rate; the same two settings for it.
     "lin_lr_ep_10": ("linear lr decay, 10 epochs", ("learning_rate:'lin_1e-3'", "n_epochs:10")),
