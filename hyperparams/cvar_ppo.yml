@@ -11,11 +11,14 @@ CappedBetting-v0:
   n_envs: 10
   n_steps: 500            # 10 * 500 = 5000 env steps per update
   batch_size: 50
-  n_epochs: 5
+  # The paper's 5 epochs and constant 1e-3, here 10 epochs and a linear decay to 0: Return Capping's betting row trains
+  # so (study arm eta_1_lin_lr_ep_10), and the same settings raised CVaR-PPO's mean over 3 seeds at p = 0.8 (study
+  # arm lin_lr_ep_10, benchmarks/results/study.md).
+  n_epochs: 10
   policy: "MlpPolicy"
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 1e-3
+  learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
