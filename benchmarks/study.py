@@ -74,6 +74,7 @@ __all__ = [
     "STUDY_COLUMNS",
     "STUDY_KEY",
     "TARGETS",
+    "VARIANT_TARGETS",
     "arm_params",
     "committed_collapse_section",
     "committed_tables",
@@ -81,6 +82,7 @@ __all__ = [
     "main",
     "promote",
     "study_tables",
+    "target",
 ]
 
 STUDY_DIR = REPO_ROOT / "benchmarks" / "runs" / "study"
@@ -311,6 +313,21 @@ TARGETS: dict[str, tuple[float, str]] = {
     "CappedGuardedMaze-v0": (-7.0, "≥ −7 (guard-avoiding, the paper's figure)"),
     "CappedLunarLander-v0": (200.0, "≥ 200"),
 }
+
+
+#: Per (env, variant) where a variant's target differs from its env's: the betting game at the paper's p = 0.8.
+VARIANT_TARGETS: dict[tuple[str, str], tuple[float, str]] = {
+    ("CappedBetting-v0", "default"): (3.75, "≥ 3.75 at p = 0.8 (the paper code's run)"),
+}
+
+
+def target(env: str, variant: str) -> tuple[float, str]:
+    """
+    :param env: Env id.
+    :param variant: The runs' variant name (``default`` or the env kwargs').
+    :return: (threshold a seed's last-10 batch CVaR must reach, what it means); NaN for an env without one.
+    """
+    return VARIANT_TARGETS.get((env, variant), TARGETS.get(env, (math.nan, "")))
 
 
 def arm_params(arm: str) -> tuple[str, ...]:
@@ -545,7 +562,7 @@ def markdown(summary: pd.DataFrame) -> list[str]:
              "--update-results` from the runs under `benchmarks/runs/study/`; the criterion is in the script's "
              "docstring. Figures: mean batch CVaR over each run's last 10 updates.", ""]  # fmt: skip
     for (env, variant, algo), group in summary.groupby(["env", "variant", "algo"], sort=True):
-        threshold, meaning = TARGETS.get(env, (math.nan, ""))
+        threshold, meaning = target(env, variant)
         lines += [f"## {env} ({variant}), {algo}", "", f"A seed counts when its figure is {meaning}.", "",
                   "| arm | what changes | seeds at target | mean ± 95% CI | per seed |", "|---|---|---|---|---|"]  # fmt: skip
         rows = []

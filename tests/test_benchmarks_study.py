@@ -132,3 +132,14 @@ def test_committed_collapse_section_is_kept_when_its_runs_are_gone(tmp_path: Pat
     assert "\n".join(["# Study", *section]).endswith("| x |\n")
     (tmp_path / "none.md").write_text("# Study\n")
     assert committed_collapse_section(tmp_path / "none.md") == []
+
+
+def test_betting_seeds_at_p_0_8_count_against_the_p_0_8_target() -> None:
+    # The betting game's env target (20.5) is for p = 0.88; at the paper's p = 0.8 the paper code's run scored 3.75.
+    rows = [{"arm": "eta_1", "env": "CappedBetting-v0", "variant": variant, "algo": "capped_ppo", "seed": seed,
+             "last10_batch_cvar": value} for variant, values in (("default", [4.0, 3.0]), ("win_prob_0.88", [21.0, 4.0]))
+            for seed, value in enumerate(values)]  # fmt: skip
+    lines = markdown(pd.DataFrame(rows))
+    counts = [line.split(" | ")[2] for line in lines if line.startswith("| eta_1 |")]
+    assert counts == ["1/2", "1/2"]
+    assert any("≥ 3.75 at p = 0.8" in line for line in lines) and any("≥ 20.5 at p = 0.88" in line for line in lines)
