@@ -268,7 +268,8 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "clip_range:0.3"),
     ),
     # Added in the sixth session for the betting game: its episodes are 6 steps, so Monte Carlo advantages (GAE λ 1)
-    # cost little variance, and they take the critic's bias out of the advantages' sign near the cap.
+    # cost little variance, and they take the critic's bias out of the advantages' sign near the cap. Not run yet: the
+    # sixth session's betting compute went to the clip, reward-scale and 20-epoch arms.
     "eta_1_lin_lr_ep_10_lambda_1": (
         "cap step η 1, linear lr decay, 10 epochs, GAE λ 1",
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "gae_lambda:1.0"),
