@@ -33,6 +33,7 @@ __all__ = [
     "PAPER_CODE_REFERENCE",
     "PAPER_CODE_STEPS_PER_S",
     "PAPER_REFERENCE",
+    "PAPER_VARIANT",
     "SUMMARY_COLUMNS",
     "aggregate",
     "analyse_run",
@@ -53,6 +54,10 @@ PAPER_REFERENCE: dict[tuple[str, str], float] = {
     ("CappedLunarLander-v0", "cvar_ppo"): 140.0,
     ("CappedLunarLander-v0", "ppo"): 200.0,
 }
+
+#: The env variant whose runs the paper's figure shows, where it is not the env's default: Lunar Lander's figure was
+#: made with the reference code, which re-seeds every reset with seed 4 (``fixed_reset_seed=4``).
+PAPER_VARIANT: dict[str, str] = {"CappedLunarLander-v0": "fixed_reset_seed_4"}
 
 #: The paper's own code (TorchRL, one env copy), run on this kind of machine at the betting game's appendix settings:
 #: final CVaR_0.2 after 1M steps of single unseeded runs, per (env, algo, variant), and its speed (issue 5's figures).
@@ -155,7 +160,8 @@ def collect(runs_dir: Path = DEFAULT_RUNS_DIR, include_unfinished: bool = False)
 def aggregate(summary: pd.DataFrame) -> pd.DataFrame:
     """
     Per (env, algo, variant): seeds, final batch CVaR mean and 95% t-interval, seeds reaching the optimum, median
-    steps to 90% of it, env steps/s per core, and the paper's reference (baseline variant only).
+    steps to 90% of it, env steps/s per core, and the paper's reference (on the variant its figure shows:
+    ``PAPER_VARIANT``, else the default).
 
     :param summary: Per-run summary rows.
     """
@@ -185,7 +191,9 @@ def aggregate(summary: pd.DataFrame) -> pd.DataFrame:
                 "median_steps_to_90pct": float(steps.median()) if len(steps) else math.nan,
                 "steps_per_s_per_core": float(group["steps_per_s"].mean()),
                 "steps_per_cpu_s": float(group["steps_per_cpu_s"].mean()),
-                "paper": PAPER_REFERENCE.get((env, algo), math.nan) if variant == "default" else math.nan,
+                "paper": PAPER_REFERENCE.get((env, algo), math.nan)
+                if variant == PAPER_VARIANT.get(env, "default")
+                else math.nan,
                 "paper_code": PAPER_CODE_REFERENCE.get((env, algo, variant), math.nan),
                 "seeds_above_paper_code": _count_above(group["last10_batch_cvar"], (env, algo, variant)),
             }

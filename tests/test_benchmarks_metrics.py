@@ -316,3 +316,17 @@ def test_run_one_leaves_a_run_another_grid_finished_alone(tmp_path: Path) -> Non
     record = run_grid.run_one(run, tmp_path)
     assert record["skipped"] == "finished by another grid process"
     assert (directory / "result.txt").read_text() == "kept"
+
+
+def test_paper_figure_sits_on_the_variant_the_paper_ran() -> None:
+    # Lunar Lander's figure came from the reference code's fixed reset seed 4, not from random starts.
+    rows = [{"env": env, "algo": "capped_ppo", "variant": variant, "min_cap": 0.0, "seed": 0, "alpha": 0.2,
+             "final_batch_cvar": 1.0, "last10_batch_cvar": 1.0, "final_eval_cvar": math.nan, "optimum": math.nan,
+             "reached_optimum": math.nan, "steps_to_90pct": math.nan, "steps_per_s": 1.0, "steps_per_cpu_s": 1.0}
+            for env, variant in (("CappedLunarLander-v0", "default"), ("CappedLunarLander-v0", "fixed_reset_seed_4"),
+                                 ("CappedBetting-v0", "default"), ("CappedBetting-v0", "win_prob_0.88"))]  # fmt: skip
+    table = metrics.aggregate(pd.DataFrame(rows)).set_index(["env", "variant"])["paper"]
+    assert table[("CappedLunarLander-v0", "fixed_reset_seed_4")] == 265.0
+    assert math.isnan(table[("CappedLunarLander-v0", "default")])
+    assert table[("CappedBetting-v0", "default")] == 2.9
+    assert math.isnan(table[("CappedBetting-v0", "win_prob_0.88")])
