@@ -103,6 +103,9 @@ _ORTHO_OFF = f'policy_kwargs:"dict({_NET}, ortho_init=False, optimizer_kwargs=di
 #: The reference-code training with the advantages' std floored at 1 and KL early stopping (``reference_floor_kl``).
 _RFK = (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02")
 
+#: The shipped betting row's settings on top of SB3's training (arm ``eta_1_lin_lr_ep_10``); its variations add to them.
+_BET_EP10 = ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10")
+
 #: The algorithms with :mod:`sb3_cvar.common.training`'s options (the arms set them).
 TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
 #: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
@@ -257,7 +260,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # is neither sharp nor optimal for its cap. Twice the optimisation per batch, or a three times higher start rate.
     "eta_1_lin_lr_ep_10": (
         "cap step η 1, linear lr decay, 10 epochs",
-        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10"),
+        _BET_EP10,
     ),
     "eta_1_lin_lr_3e-3": ("cap step η 1, linear lr decay from 3e-3", ("cap_eta:1.0", "learning_rate:'lin_3e-3'")),
     # Added in the sixth session: 5 to 10 epochs lifted the exact p = 0.88 CVaR from 18.98 to 20.41 on seeds 0-1, and
@@ -265,14 +268,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # sharpens the policy, so a wider one at the shipped 10 epochs.
     "eta_1_lin_lr_ep_10_clip_0.3": (
         "cap step η 1, linear lr decay, 10 epochs, clip range 0.3",
-        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "clip_range:0.3"),
+        (*_BET_EP10, "clip_range:0.3"),
     ),
     # Added in the sixth session for the betting game: its episodes are 6 steps, so Monte Carlo advantages (GAE λ 1)
     # cost little variance, and they take the critic's bias out of the advantages' sign near the cap. Not run yet: the
     # sixth session's betting compute went to the clip, reward-scale and 20-epoch arms.
     "eta_1_lin_lr_ep_10_lambda_1": (
         "cap step η 1, linear lr decay, 10 epochs, GAE λ 1",
-        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "gae_lambda:1.0"),
+        (*_BET_EP10, "gae_lambda:1.0"),
     ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
@@ -280,7 +283,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # learning (candidate 1) shrink the value loss by 256² and leave Adam's steps otherwise unchanged.
     "eta_1_lin_lr_ep_10_scale": (
         "cap step η 1, linear lr decay, 10 epochs, rewards / 256",
-        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10", "reward_scale:0.00390625"),
+        (*_BET_EP10, "reward_scale:0.00390625"),
     ),
     # Added after eta_1_lin_lr_ep_10_scale's seeds 0-1 (batch 18.51, 16.59, entropy ~1.0 nats at 500k against
     # 0.5-0.75 under clip 0.3): the critic's share of the clipped gradient was not what held the policy back. The one
