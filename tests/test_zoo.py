@@ -59,7 +59,11 @@ def test_enjoy_replays_the_trained_model(capped_run: Path) -> None:
 
 def test_cvar_ppo_trains_with_shipped_hyperparameters(tmp_path: Path) -> None:
     config = saved_config(train("cvar_ppo", tmp_path))
-    assert config["cvar_alpha"] == 0.2 and config["learning_rate"] == 0.001
+    row = yaml_rows("cvar_ppo")["CappedBetting-v0"]
+    assert config["cvar_alpha"] == 0.2
+    # Return Capping's betting training (the study's arm lin_lr_ep_10; the paper's is 5 epochs at a constant 1e-3).
+    assert config["learning_rate"] == row["learning_rate"] == "lin_1e-3"
+    assert row["n_epochs"] == 10  # (this test's -params train 1 epoch)
     assert "min_cap" not in config
 
 
