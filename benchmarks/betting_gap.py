@@ -34,7 +34,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.metrics import discover, merge_rows
+from benchmarks.metrics import discover, merge_rows, read_committed
 from benchmarks.run_grid import REPO_ROOT
 from sb3_cvar import CappedPPO
 from sb3_cvar.exact import OptimalCVaR, capped_optimum, optimal_cvar, return_distribution
@@ -203,8 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if new.empty:
             print("no finished CappedPPO betting runs found")
             return 1
-        committed = RESULTS_DIR / "betting_gap.csv"
-        table = merge_rows(pd.read_csv(committed) if committed.is_file() else pd.DataFrame(), new, GAP_KEY)
+        table = merge_rows(read_committed(RESULTS_DIR / "betting_gap.csv"), new, GAP_KEY)
         lines += [*markdown(table), ""]
     caps = cap_map()
     text = "\n".join([*lines, *cap_map_markdown(caps)]) + "\n"

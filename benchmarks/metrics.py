@@ -98,6 +98,7 @@ __all__ = [
     "merge_rows",
     "plot_env",
     "reach_threshold",
+    "read_committed",
     "read_monitor",
     "route_threshold",
     "speed_lines",
@@ -111,6 +112,14 @@ RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 
 #: The columns that name a run in ``summary.csv`` and ``curves.csv``.
 RUN_KEY = ["env", "algo", "variant", "seed"]
+
+
+def read_committed(path: Path) -> pd.DataFrame:
+    """
+    :param path: A committed results CSV.
+    :return: Its rows, or an empty frame if the file does not exist yet (for :func:`merge_rows`).
+    """
+    return pd.read_csv(path) if path.is_file() else pd.DataFrame()
 
 
 def merge_rows(committed: pd.DataFrame, new: pd.DataFrame, key: Sequence[str] = tuple(RUN_KEY)) -> pd.DataFrame:

@@ -64,7 +64,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.logs import RunLogs, discover
-from benchmarks.metrics import RUN_KEY, collect, merge_rows, t_interval
+from benchmarks.metrics import RUN_KEY, collect, merge_rows, read_committed, t_interval
 from benchmarks.run_grid import DEFAULT_RUNS_DIR, REPO_ROOT, Run, is_done, run_one, yaml_rows
 from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
@@ -428,10 +428,8 @@ STUDY_COLUMNS = ["arm", "env", "variant", "algo", "seed", "env_steps", "last10_b
 #: The columns that name a study run (the grid's ``RUN_KEY`` plus the arm), and a collapse-table row.
 STUDY_KEY = ["arm", *RUN_KEY]
 COLLAPSE_KEY = ["arm", "algo", "seed"]
-
-
-def _read_csv(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path) if path.is_file() else pd.DataFrame()
+#: The heading that opens the collapse section of ``study.md``.
+COLLAPSE_HEADING = "## Where runs lose the optimal route"
 
 
 def committed_tables(
@@ -450,9 +448,9 @@ def committed_tables(
     """
     new_summary = summary[STUDY_COLUMNS] if not summary.empty else summary
     return (
-        merge_rows(_read_csv(results_dir / "study.csv"), new_summary, STUDY_KEY),
-        merge_rows(_read_csv(results_dir / "study_curves.csv"), curves, STUDY_KEY),
-        merge_rows(_read_csv(results_dir / "study_collapses.csv"), collapse_rows, COLLAPSE_KEY),
+        merge_rows(read_committed(results_dir / "study.csv"), new_summary, STUDY_KEY),
+        merge_rows(read_committed(results_dir / "study_curves.csv"), curves, STUDY_KEY),
+        merge_rows(read_committed(results_dir / "study_collapses.csv"), collapse_rows, COLLAPSE_KEY),
     )
 
 
@@ -466,7 +464,7 @@ def committed_collapse_section(study_md: Path | None = None) -> list[str]:
     """
     path = RESULTS_DIR / "study.md" if study_md is None else study_md
     lines = path.read_text().splitlines() if path.is_file() else []
-    start = next((i for i, line in enumerate(lines) if line.startswith("## Where runs lose the optimal route")), None)
+    start = next((i for i, line in enumerate(lines) if line.startswith(COLLAPSE_HEADING)), None)
     if start is None:
         return []
     return lines[start:] if lines[-1] == "" else [*lines[start:], ""]
@@ -541,7 +539,7 @@ def collapses(study_dir: Path = STUDY_DIR, env: str = "CappedGuardedMazeDiscrete
 
 def collapse_markdown(table: pd.DataFrame, env: str = "CappedGuardedMazeDiscrete-v0") -> list[str]:
     """:return: The collapse table as Markdown lines."""
-    lines = [f"## Where runs lose the optimal route ({env})", "",
+    lines = [f"{COLLAPSE_HEADING} ({env})", "",
              f"Held: the first update of three in a row at batch CVaR ≥ {TARGETS[env][0]}; lost: the first update after "
              "that below −20; recovered: its last 10 updates back at the target. For the update before each loss: its "
              "mean approximate KL (and the largest of the 10 updates before it) and the policy entropy (nats).", "",
