@@ -40,6 +40,11 @@ seeds 0-2 and goes on only if its mean there beats the shipped row's −7.94 (�
 CVaR-PPO's betting row takes ``lin_lr_ep_10`` (Return Capping's training settings there) if its mean over 3 seeds at
 p = 0.8 is higher than the committed −2.62.
 
+Seventh session (written before its runs). The sixth session's rules stand. Betting: a new arm is screened at p = 0.88
+on seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy and goes on to seeds 2-4 and p = 0.8 only if its
+mean there beats ``eta_1_lin_lr_ep_10``'s 20.41 (19.85, 20.97); it is shipped if its mean over 5 seeds is higher at
+both win probabilities (the shipped row: 19.63 at p = 0.88, 4.72 at p = 0.8).
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -276,6 +281,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "eta_1_lin_lr_ep_10_lambda_1": (
         "cap step η 1, linear lr decay, 10 epochs, GAE λ 1",
         (*_BET_EP10, "gae_lambda:1.0"),
+    ),
+    # Added in the seventh session from results/betting_gap.md's cap map: at p = 0.88 every cap above the optimal VaR
+    # (34.27) is nearly a fixed point (VaR - cap in [-0.62, +0.14]), so with η 1 the cap is the last batch's VaR and
+    # walks at random above 34.27 (final caps 50-65), while below it the map pushes caps up (+0.4 to +1.15 per unit of
+    # η). A step up smaller than the step down gives that walk a drift back down toward the optimal VaR.
+    "eta_0.5_down_1_lin_lr_ep_10": (
+        "cap step η 0.5 up and 1 down, linear lr decay, 10 epochs",
+        ("cap_eta:0.5", "cap_eta_down:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10"),
     ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
