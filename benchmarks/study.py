@@ -290,6 +290,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 0.5 up and 1 down, linear lr decay, 10 epochs",
         ("cap_eta:0.5", "cap_eta_down:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10"),
     ),
+    # Added in the seventh session after eta_0.5_down_1_lin_lr_ep_10's seed 0 at 500k (cap 49.7, where the shipped
+    # row's runs end): its log shows the batch VaR above the cap at almost every update of the climb, so the climb is
+    # the learning policy's, not a walk that a smaller step up could bias down. A step that decays to 0 over training
+    # (CappedPPO's cap_eta_schedule 'linear') slows the climb as the learning rate decays.
+    "eta_1_lin_cap_lin_lr_ep_10": (
+        "cap step η 1 decayed linearly to 0, linear lr decay, 10 epochs",
+        (*_BET_EP10, "cap_eta_schedule:'linear'"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for

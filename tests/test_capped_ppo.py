@@ -16,7 +16,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_cvar import CappedPPO
-from sb3_cvar.common.capping import adjusted_rewards, update_cap
+from sb3_cvar.common.capping import adjusted_rewards, cap_step_scale, update_cap
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
@@ -289,6 +289,59 @@ def test_cap_eta_down_steps_survives_save_load_and_is_checked_on_load(tmp_path) 
         CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=None)
 
 
+@pytest.mark.parametrize(
+    ("cap_eta_down", "schedule", "caps"),
+    [
+        # Four 8-step rollouts of a 32-step learn(), each with returns -3, 1, 5, 9 (VaR_0.5 = 1), from a cap of 9.
+        # Linear: the updates after steps 8, 16 and 24 take 3/4, 1/2 and 1/4 of the step (progress remaining):
+        # 9 -> 9 + 0.75 (1 - 9) = 3 -> 3 + 0.5 (1 - 3) = 2 -> 2 + 0.25 (1 - 2) = 1.75.
+        (None, "linear", (9.0, 3.0, 2.0, 1.75)),
+        # The same factors scale cap_eta_down 0.5: 9 -> 9 - 0.375 * 8 = 6 -> 6 - 0.25 * 5 = 4.75 -> 4.75 - 0.125 * 3.75.
+        (0.5, "linear", (9.0, 6.0, 4.75, 4.28125)),
+        # Constant (the paper's rule): the cap is the VaR after the first update.
+        (None, "constant", (9.0, 1.0, 1.0, 1.0)),
+    ],
+)
+def test_cap_eta_schedule_linear_scales_both_steps_by_the_progress_remaining(
+    cap_eta_down: float | None, schedule: str, caps: tuple[float, ...]
+) -> None:
+    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
+    model = CappedPPO(
+        "MlpPolicy",
+        scripted_vec_env(scripts),
+        cvar_alpha=0.5,
+        min_cap=-10.0,
+        initial_cap=9.0,
+        cap_eta=1.0,
+        cap_eta_down=cap_eta_down,
+        cap_eta_schedule=schedule,
+        n_steps=2,
+        batch_size=8,
+        **TINY,
+    )
+    record = RecordRollouts()
+    model.learn(32, callback=record)
+    assert record.caps == pytest.approx(list(caps))
+
+
+def test_cap_step_scale_is_the_progress_remaining_clipped_to_0_1() -> None:
+    assert cap_step_scale("constant", 900, 1000) == 1.0
+    assert cap_step_scale("linear", 0, 1000) == 1.0
+    assert cap_step_scale("linear", 250, 1000) == pytest.approx(0.75)
+    assert cap_step_scale("linear", 1200, 1000) == 0.0
+    assert cap_step_scale("linear", 10, 0) == 1.0
+
+
+def test_cap_eta_schedule_survives_save_load_and_is_checked_on_load(tmp_path) -> None:
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_schedule="linear", device="cpu")
+    assert CappedPPO("MlpPolicy", "CappedBetting-v0", device="cpu").cap_eta_schedule == "constant"
+    model.save(tmp_path / "capped")
+    assert CappedPPO.load(tmp_path / "capped", device="cpu").cap_eta_schedule == "linear"
+    assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_schedule="constant").cap_eta_schedule == "constant"
+    with pytest.raises(ValueError, match=r"cap_eta_schedule must be one of"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_schedule="cos")
+
+
 def test_update_cap_floors_a_cap_that_comes_down_by_cap_eta_down() -> None:
     assert update_cap(10.0, -20.0, 1.0, -5.0, cap_eta_down=0.5) == -5.0
     assert update_cap(10.0, 0.0, 1.0, -5.0, cap_eta_down=0.5) == 5.0
@@ -387,6 +440,8 @@ def test_learn_resumes_episodes_mid_way_without_reset() -> None:
         ({"cap_eta_down": 0.5, "cap_eta_down_steps": 1.5}, r"cap_eta_down_steps must be None or an integer >= 1"),
         ({"cap_eta_down": 0.5, "cap_eta_down_steps": True}, r"cap_eta_down_steps must be None or an integer >= 1"),
         ({"cap_eta_down_steps": 1000}, r"cap_eta_down_steps=1000 limits cap_eta_down, which is None"),
+        ({"cap_eta_schedule": "cosine"}, r"cap_eta_schedule must be one of \('constant', 'linear'\), got 'cosine'"),
+        ({"cap_eta_schedule": None}, r"cap_eta_schedule must be one of \('constant', 'linear'\), got None"),
     ],
 )
 def test_bad_input_is_a_clear_error_at_construction(kwargs: dict, message: str) -> None:

@@ -19,8 +19,10 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_cvar.common.capping import (
     adjusted_rewards,
+    cap_step_scale,
     check_cap_eta_down,
     check_cap_eta_down_steps,
+    check_cap_eta_schedule,
     check_cap_params,
     check_min_cap_estimate,
     check_uncapped_weight,
@@ -48,6 +50,7 @@ _RISK_ARGUMENTS = (
     "uncapped_weight",
     "cap_eta_down",
     "cap_eta_down_steps",
+    "cap_eta_schedule",
 )
 
 
@@ -81,6 +84,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         uncapped_weight: float = 0.0,
         cap_eta_down: float | None = None,
         cap_eta_down_steps: int | None = None,
+        cap_eta_schedule: str = "constant",
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
@@ -88,6 +92,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         uncapped_weight = check_uncapped_weight(uncapped_weight)
         cap_eta_down = check_cap_eta_down(cap_eta_down)
         cap_eta_down_steps = check_cap_eta_down_steps(cap_eta_down_steps, cap_eta_down)
+        cap_eta_schedule = check_cap_eta_schedule(cap_eta_schedule)
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
         min_cap_episode_step_limit = check_episode_step_limit(min_cap_episode_step_limit, "min_cap_episode_step_limit")
@@ -104,6 +109,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.uncapped_weight = uncapped_weight
         self.cap_eta_down = cap_eta_down
         self.cap_eta_down_steps = cap_eta_down_steps
+        self.cap_eta_schedule = cap_eta_schedule
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = initial_cap if initial_cap is not None else (min_cap if isinstance(min_cap, float) else float("nan"))
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -175,7 +181,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         :param force_reset: As in SB3's ``load``.
         :param kwargs: Attributes to set on the loaded model: ``cvar_alpha``, ``cap_eta``, ``min_cap``,
             ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes``, ``min_cap_episode_step_limit``,
-            ``uncapped_weight``, ``cap_eta_down``, ``cap_eta_down_steps`` and any PPO attribute.
+            ``uncapped_weight``, ``cap_eta_down``, ``cap_eta_down_steps``, ``cap_eta_schedule`` and any PPO attribute.
         :return: The model.
         """
         data = read_model_data(path, custom_objects, cls.__name__)
@@ -198,6 +204,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         merged["uncapped_weight"] = check_uncapped_weight(merged["uncapped_weight"])
         merged["cap_eta_down"] = check_cap_eta_down(merged["cap_eta_down"])
         merged["cap_eta_down_steps"] = check_cap_eta_down_steps(merged["cap_eta_down_steps"], merged["cap_eta_down"])
+        merged["cap_eta_schedule"] = check_cap_eta_schedule(merged["cap_eta_schedule"])
         for key in _RISK_ARGUMENTS:
             kwargs.pop(key, None)
         if not resume:
@@ -253,7 +260,9 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.last_var = var(returns, self.cvar_alpha)
         steps = self.cap_eta_down_steps
         eta_down = self.cap_eta_down if steps is None or self.num_timesteps <= steps else None
-        self.cap = update_cap(self.cap, self.last_var, self.cap_eta, self.min_cap, eta_down)
+        scale = cap_step_scale(self.cap_eta_schedule, self.num_timesteps, self._total_timesteps)
+        eta = self.cap_eta * scale
+        self.cap = update_cap(self.cap, self.last_var, eta, self.min_cap, None if eta_down is None else eta_down * scale)
 
 
 class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
@@ -313,6 +322,12 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
         from a plateau at the start of training; later, a cap that goes up faster than it comes down sits above the
         batch VaR (by 0.1-0.35 on the reference guard's continuous maze), a less risk-averse objective. Not in the
         paper.
+    :param cap_eta_schedule: ``"constant"`` (the default, the paper's rule): the cap steps ``η`` and ``η_down`` as
+        given. ``"linear"``: both are multiplied at each cap update by the progress remaining,
+        ``1 - num_timesteps / total_timesteps`` (the factor of RL Zoo's ``lin_`` learning rates), so they decay to 0
+        over ``learn()``'s budget and the cap settles, as a stochastic-approximation step size does. On the betting
+        game at p = 0.88 every cap above the optimal VaR is nearly a fixed point and the cap climbs past it while the
+        policy learns (``benchmarks/results/betting_gap.md``); a decaying step slows that climb. Not in the paper.
     :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
         ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
         ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.

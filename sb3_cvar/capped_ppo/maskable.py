@@ -34,5 +34,6 @@ class MaskableCappedPPO(ReturnCappingMixin, TrainingOptionsMixin, MaskablePPO): 
     :param uncapped_weight: See :class:`~sb3_cvar.CappedPPO`.
     :param cap_eta_down: See :class:`~sb3_cvar.CappedPPO`.
     :param cap_eta_down_steps: See :class:`~sb3_cvar.CappedPPO`.
+    :param cap_eta_schedule: See :class:`~sb3_cvar.CappedPPO`.
     :param ppo_kwargs: Every other argument of :class:`sb3_contrib.MaskablePPO`, with its defaults.
     """

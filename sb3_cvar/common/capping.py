@@ -10,10 +10,13 @@ import numpy as np
 from sb3_cvar.common.validation import is_positive_int
 
 __all__ = [
+    "CAP_ETA_SCHEDULES",
     "MIN_CAP_ESTIMATES",
     "adjusted_rewards",
+    "cap_step_scale",
     "check_cap_eta_down",
     "check_cap_eta_down_steps",
+    "check_cap_eta_schedule",
     "check_cap_params",
     "check_min_cap_estimate",
     "check_uncapped_weight",
@@ -22,6 +25,9 @@ __all__ = [
 
 #: The string values ``min_cap`` accepts besides a number (see :mod:`sb3_cvar.common.min_cap`).
 MIN_CAP_ESTIMATES = ("random", "conservative")
+
+#: The values ``cap_eta_schedule`` accepts: the steps as given, or decayed linearly to 0 over training.
+CAP_ETA_SCHEDULES = ("constant", "linear")
 
 
 def adjusted_rewards(
@@ -85,6 +91,34 @@ def check_cap_eta_down(value: Any) -> float | None:
     :raises ValueError: Naming the parameter and its accepted range.
     """
     return None if value is None else _step_size(value, "cap_eta_down", "None or ")
+
+
+def check_cap_eta_schedule(value: Any) -> str:
+    """
+    :param value: ``cap_eta_schedule``: one of :data:`CAP_ETA_SCHEDULES`.
+    :return: The value.
+    :raises ValueError: Naming the parameter and the accepted values.
+    """
+    if not isinstance(value, str) or value not in CAP_ETA_SCHEDULES:
+        raise ValueError(f"cap_eta_schedule must be one of {CAP_ETA_SCHEDULES}, got {value!r}")
+    return value
+
+
+def cap_step_scale(schedule: str, num_timesteps: int, total_timesteps: int) -> float:
+    """
+    The factor a ``cap_eta_schedule`` applies to the cap steps ``η`` and ``η_down`` at a cap update.
+
+    ``"linear"`` is SB3's progress remaining, ``1 - num_timesteps / total_timesteps`` (the factor RL Zoo's ``lin_``
+    learning rates use), clipped to ``[0, 1]``: 1 at the start of training, 0 at its end.
+
+    :param schedule: ``"constant"`` (the factor is 1) or ``"linear"``.
+    :param num_timesteps: Env steps so far (the model's ``num_timesteps`` at the update).
+    :param total_timesteps: The training's total env steps (the model's ``_total_timesteps``).
+    :return: The factor, in ``[0, 1]``.
+    """
+    if schedule == "constant" or total_timesteps <= 0:
+        return 1.0
+    return min(max(1.0 - num_timesteps / total_timesteps, 0.0), 1.0)
 
 
 def check_cap_eta_down_steps(value: Any, cap_eta_down: float | None) -> int | None:
