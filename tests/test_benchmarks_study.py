@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 from pathlib import Path
 
 import pandas as pd
 import yaml
 from rl_zoo3.utils import StoreDict
+from stable_baselines3 import PPO
 
 from benchmarks.study import (
     ARMS,
@@ -21,6 +23,7 @@ from benchmarks.study import (
     markdown,
     promote,
 )
+from sb3_cvar.capped_ppo.capped_ppo import ReturnCappingMixin
 from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
 
@@ -41,9 +44,8 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
 
 
 def test_arm_params_name_real_constructor_arguments() -> None:
-    known = {*TRAINING_OPTION_DEFAULTS, "vf_coef", "policy_kwargs", "learning_rate", "target_kl", "ent_coef", "cap_eta"}
-    known |= {"clip_range", "n_epochs", "max_grad_norm", "n_steps", "batch_size", "gamma", "gae_lambda"}
-    known |= {"uncapped_weight", "initial_cap", "cap_eta_down", "cap_eta_down_steps"}
+    known = {*TRAINING_OPTION_DEFAULTS, *inspect.signature(PPO).parameters}
+    known |= set(inspect.signature(ReturnCappingMixin.__init__).parameters) - {"self", "ppo_kwargs", "_init_setup_model"}
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item
