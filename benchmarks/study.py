@@ -298,6 +298,17 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1 decayed linearly to 0, linear lr decay, 10 epochs",
         (*_BET_EP10, "cap_eta_schedule:'linear'"),
     ),
+    # Added in the seventh session from the exact return distributions of the sixth session's p = 0.88 policies: at
+    # their own caps the greedy versions' E[min(R, C)] beats the stochastic policies' by only 0.25-0.55 (of ~45), and
+    # C - (C - E[min(R, C)]) / α turns that into 1.3-2.8 of CVaR; greedifying one round or one wealth band at a time
+    # gains +0.1 to +0.7 each, so the randomness is spread over the whole policy. The capped objective's signal is
+    # small, and SB3 standardises advantages per minibatch of 50, which scales a minibatch of near-zero advantages
+    # (states whose episodes end at the cap) up to unit spread; standardising over the whole rollout (candidate 2)
+    # keeps them small next to the informative ones.
+    "eta_1_lin_lr_ep_10_rollout_adv": (
+        "cap step η 1, linear lr decay, 10 epochs, advantages standardised over the rollout",
+        (*_BET_EP10, "advantage_normalization:'rollout'"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for
