@@ -33,3 +33,12 @@ def test_update_results_adds_new_runs_to_the_committed_table(tmp_path: Path, mon
     assert table.set_index(["runs", "win_prob", "seed"])["cvar_stochastic"].to_dict() == expected
     text = (tmp_path / "betting_gap.md").read_text()
     assert "| old_arm | 0.8 | 0 | 4.00 |" in text and "| new_arm | 0.88 | 1 | 21.00 |" in text
+
+
+def test_markdown_shows_the_capped_values_and_a_dash_for_rows_analysed_before_them() -> None:
+    old = _gap_row("old_arm", 0, 0.88, 19.0)
+    new = {**_gap_row("new_arm", 1, 0.88, 20.0), "capped_value_stochastic": 43.67, "capped_value_greedy": 44.16,
+           "capped_value_optimum": 44.41}  # fmt: skip
+    lines = betting_gap.markdown(pd.DataFrame([old, new]))
+    assert any(line.startswith("| new_arm | 0.88 | 1 | 20.00 |") and "| 43.67 / 44.16 / 44.41 |" in line for line in lines)
+    assert any(line.startswith("| old_arm | 0.88 | 0 | 19.00 |") and "| — / — / — |" in line for line in lines)

@@ -11,15 +11,25 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sb3_cvar.exact import CappedOptimum, ExactPolicy, capped_optimum, optimal_cvar, return_distribution
+from sb3_cvar.exact import (
+    CappedOptimum,
+    ExactPolicy,
+    ReturnDistribution,
+    capped_optimum,
+    optimal_cvar,
+    return_distribution,
+)
 
 BET, AV = "CappedBetting-v0", "CappedAutonomousVehicle-v0"
 ALPHA = 0.2
 
 
-def capped_mean(values: np.ndarray, probs: np.ndarray, cap: float) -> float:
-    """E[min(R, cap)] of a discrete distribution."""
-    return float(np.dot(np.minimum(values, cap), probs))
+def test_capped_mean_is_the_mean_of_the_returns_capped_at_c() -> None:
+    dist = ReturnDistribution(np.array([-1.0, 2.0, 5.0]), np.array([0.2, 0.3, 0.5]))
+    # -1 * 0.2 + 2 * 0.3 + min(5, 3) * 0.5 = 1.9; a cap above every return gives the mean, one below all gives it.
+    assert dist.capped_mean(3.0) == pytest.approx(1.9)
+    assert dist.capped_mean(10.0) == pytest.approx(dist.mean) == pytest.approx(2.9)
+    assert dist.capped_mean(-4.0) == pytest.approx(-4.0)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -43,10 +53,8 @@ def test_capped_optimum_at_the_optimal_var_is_cvar_optimal(at_optimal_var, win_p
     assert capped.cap == optimum.var
     assert capped.distribution.cvar(ALPHA) == pytest.approx(optimum.cvar, abs=1e-9)
     # π* itself is capped-optimal there (Rockafellar–Uryasev: b − E(b − R)^+/α is maximal at (VaR(π*), π*)).
-    optimal_capped = capped_mean(optimum.distribution.values, optimum.distribution.probs, optimum.var)
-    assert capped.capped_value == pytest.approx(optimal_capped, abs=1e-9)
-    dist = capped.distribution
-    assert capped.capped_value == pytest.approx(capped_mean(dist.values, dist.probs, capped.cap), abs=1e-9)
+    assert capped.capped_value == pytest.approx(optimum.distribution.capped_mean(optimum.var), abs=1e-9)
+    assert capped.capped_value == pytest.approx(capped.distribution.capped_mean(capped.cap), abs=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -75,7 +83,7 @@ def test_capped_value_is_the_capped_mean_of_its_distribution(env_id: str, kwargs
     result = capped_optimum(env_id, cap, **kwargs)
     dist = result.distribution
     assert dist.probs.sum() == pytest.approx(1.0)
-    assert result.capped_value == pytest.approx(capped_mean(dist.values, dist.probs, cap), rel=1e-12, abs=1e-9)
+    assert result.capped_value == pytest.approx(dist.capped_mean(cap), rel=1e-12, abs=1e-9)
     assert isinstance(result.policy, ExactPolicy)
     again = return_distribution(env_id, result.policy, **kwargs)
     np.testing.assert_allclose(again.values, dist.values)
@@ -157,7 +165,7 @@ def test_capped_optimum_matches_brute_force_over_all_policies(win_prob, levels, 
     }
     for cap in (-20.0, 0.0, 3.0, 8.0, 12.5, 16.0, 30.0, 48.0, 1000.0):
         result = capped_optimum(BET, cap, **kwargs)
-        scores = np.array([capped_mean(v, p, cap) for v, p in dists])
+        scores = np.array([ReturnDistribution(v, p).capped_mean(cap) for v, p in dists])
         assert result.capped_value == pytest.approx(scores.max(), abs=1e-9), cap
         # Ties go to the higher mean: the solver's policy has the largest mean among the capped-optimal ones.
         best_mean = max(float(v @ p) for (v, p), s in zip(dists, scores, strict=True) if s >= scores.max() - 1e-9)

@@ -44,6 +44,13 @@ class ReturnDistribution:
         """Expected return."""
         return float(np.dot(self.values, self.probs))
 
+    def capped_mean(self, cap: float) -> float:
+        """
+        :param cap: The cap ``C``.
+        :return: ``E[min(R, C)]``, Return Capping's objective at ``C``.
+        """
+        return float(np.dot(np.minimum(self.values, cap), self.probs))
+
     def var(self, alpha: float) -> float:
         """
         :param alpha: Level in ``(0, 1]``.
