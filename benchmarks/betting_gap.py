@@ -218,7 +218,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if new.empty:
             print("no finished CappedPPO betting runs found")
             return 1
-        table = merge_rows(read_committed(RESULTS_DIR / "betting_gap.csv"), new, GAP_KEY)
+        committed = read_committed(RESULTS_DIR / "betting_gap.csv")
+        if not committed.empty:  # columns the analysis gained since the CSV was written: blank for its older rows
+            committed = committed.reindex(columns=[*committed.columns, *new.columns.difference(committed.columns)])
+        table = merge_rows(committed, new, GAP_KEY)
         lines += [*markdown(table), ""]
     caps = cap_map()
     text = "\n".join([*lines, *cap_map_markdown(caps)]) + "\n"

@@ -20,6 +20,7 @@ def test_update_results_adds_new_runs_to_the_committed_table(tmp_path: Path, mon
     committed = [_gap_row("old_arm", 0, 0.8, 4.0), _gap_row("new_arm", 0, 0.88, 10.0), _gap_row("new_arm", 0, 0.8, 3.0)]
     pd.DataFrame(committed).to_csv(tmp_path / "betting_gap.csv", index=False)
     on_disk = pd.DataFrame([_gap_row("new_arm", 0, 0.88, 20.0), _gap_row("new_arm", 1, 0.88, 21.0)])
+    on_disk["capped_value_greedy"] = [44.0, 45.0]  # a column the committed CSV does not have yet
     caps = pd.DataFrame([{"win_prob": 0.8, "cap": cap, "cap_is_optimal_var": False, "var": cap, "cvar": 0.0,
                           "mean": 0.0, "var_minus_cap": 0.0, "capped_value": 0.0, "optimal_var": 25.0,
                           "optimal_cvar": 6.9} for cap in (0.0, 30.0)])  # fmt: skip
@@ -31,6 +32,9 @@ def test_update_results_adds_new_runs_to_the_committed_table(tmp_path: Path, mon
     # The re-run (new_arm, 0.88, seed 0) is replaced; the other win probability's row of the same seed is kept.
     expected = {("new_arm", 0.8, 0): 3.0, ("new_arm", 0.88, 0): 20.0, ("new_arm", 0.88, 1): 21.0, ("old_arm", 0.8, 0): 4.0}
     assert table.set_index(["runs", "win_prob", "seed"])["cvar_stochastic"].to_dict() == expected
+    # The new column is kept for the new rows and blank for the committed ones.
+    greedy = table.set_index(["runs", "win_prob", "seed"])["capped_value_greedy"]
+    assert greedy[("new_arm", 0.88, 1)] == 45.0 and pd.isna(greedy[("old_arm", 0.8, 0)])
     text = (tmp_path / "betting_gap.md").read_text()
     assert "| old_arm | 0.8 | 0 | 4.00 |" in text and "| new_arm | 0.88 | 1 | 21.00 |" in text
 
