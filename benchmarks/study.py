@@ -309,6 +309,21 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, advantages standardised over the rollout",
         (*_BET_EP10, "advantage_normalization:'rollout'"),
     ),
+    # Added in the seventh session after eta_1_lin_lr_ep_10_rollout_adv's seeds 0-1 (exact 19.56, 20.32: sharper, 0.34
+    # and 0.40 nats, and no better). A diagnosis, not a setting (it needs the optimum): the cap held at p = 0.88's
+    # optimal VaR (34.2734375; η 1e-12 keeps it there), where E[min(R, C)] has the CVaR optimum's maximiser. Its exact
+    # CVaR separates the two gaps: near 23.88, what is left is the cap's climb; near the shipped row's ~19.7, it is
+    # how far PPO gets on the capped objective in 1M steps, wherever the cap is.
+    "oracle_cap_0.88": (
+        "cap held at p = 0.88's optimal VaR (diagnosis), linear lr decay, 10 epochs",
+        ("cap_eta:1e-12", "initial_cap:34.2734375", "learning_rate:'lin_1e-3'", "n_epochs:10"),
+    ),
+    # Added in the seventh session with oracle_cap_0.88: twice the rollout per update (10,000 steps, ~1,700 episodes,
+    # 100 updates), for a less noisy batch VaR and more failures per gradient estimate.
+    "eta_1_lin_lr_ep_10_10k": (
+        "cap step η 1, linear lr decay, 10 epochs, 10,000 steps per update",
+        (*_BET_EP10, "n_steps:1000"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for
