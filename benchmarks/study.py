@@ -324,6 +324,13 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, 10,000 steps per update",
         (*_BET_EP10, "n_steps:1000"),
     ),
+    # Added after eta_1_lin_lr_ep_10_10k's seeds 0-1 (exact 19.96, 20.62, mean 20.29: just under the bar of 20.41, with
+    # final caps of 43.4 and 42.0 against 50-65 at 5,000 steps per update, so part of the climb is the batch VaR's
+    # sampling noise): twice again, 20,000 steps per update (50 updates; the last 10 span the last 200k steps).
+    "eta_1_lin_lr_ep_10_20k": (
+        "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update",
+        (*_BET_EP10, "n_steps:2000"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for
