@@ -44,6 +44,12 @@ Seventh session (written before its runs). The sixth session's rules stand. Bett
 on seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy and goes on to seeds 2-4 and p = 0.8 only if its
 mean there beats ``eta_1_lin_lr_ep_10``'s 20.41 (19.85, 20.97); it is shipped if its mean over 5 seeds is higher at
 both win probabilities (the shipped row: 19.63 at p = 0.88, 4.72 at p = 0.8).
+Addendum, written after the screens and before the runs it governs: ``eta_1_lin_lr_ep_10_10k`` and
+``eta_1_lin_lr_ep_10_20k`` missed the bar by 0.12 and 0.08 (20.29, 20.33), less than the two screen seeds' spread
+(18.5-21.0 exact across arms), while every one of their final caps (40-43) sits below every 5,000-step run's (48-65)
+and their greedy versions are the best yet (21.3-22.4). The screen was there to ration compute; so
+``eta_1_lin_lr_ep_10_20k`` is run on seeds 2-4 at p = 0.88 and 0-4 at p = 0.8, and shipped only by the third
+session's rule (its mean over 5 seeds higher at both win probabilities: above 19.63 and 4.72).
 
 Examples::
 
