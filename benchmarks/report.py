@@ -33,6 +33,7 @@ def speed_lines(summary: pd.DataFrame) -> list[str]:
     """
     row = yaml_rows("capped_ppo")["CappedBetting-v0"]
     epochs = int(row.get("n_epochs", 10))  # a row without n_epochs trains with SB3 PPO's default, 10
+    steps = int(row["n_envs"]) * int(row["n_steps"])
     if epochs == _PAPER_EPOCHS:
         epochs_text = f"{epochs} epochs, as the paper's code"
     else:
@@ -44,10 +45,10 @@ def speed_lines(summary: pd.DataFrame) -> list[str]:
         "",
         f"The paper's public implementation (TorchRL, one env copy, its own PPO) does about {PAPER_CODE_STEPS_PER_S:.0f} env",
         "steps/s per core on this kind of machine at the betting game's appendix settings (issue 5's measurement; its",
-        f"code is not run here). Ours, the shipped row (5000 steps per update, batch 50, 256-256 ReLU; {epochs_text}),",
-        "10 env copies, one process and one thread per run: env steps per CPU second of the whole run (start-up,",
-        "rollouts and updates). Final CVaR: the mean of the last 10 updates' batch CVaR, per seed; the paper code's",
-        "values are single unseeded runs after 1M steps.",
+        f"code is not run here). Ours, the shipped row ({steps} steps per update, batch {row['batch_size']}, 256-256 ReLU;",
+        f"{epochs_text}), {row['n_envs']} env copies, one process and one thread per run: env steps per CPU second of the",
+        "whole run (start-up, rollouts and updates). Final CVaR: the mean of the last 10 updates' batch CVaR, per seed;",
+        "the paper code's values are single unseeded runs after 1M steps.",
         "",
     ]
     betting = summary[(summary["env"] == "CappedBetting-v0") & (summary["algo"] == "capped_ppo")]
