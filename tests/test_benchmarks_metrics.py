@@ -264,9 +264,11 @@ def test_env_kwargs_variants_get_their_own_optimum_and_paper_code_comparison(tmp
     assert table.loc["win_prob_0.88", "seeds_above_paper_code"] == "0/1"  # fake returns are about N(0, 1)
     speed = "\n".join(metrics.speed_lines(summary))
     assert "| win_prob_0.88 | 0 | 96 | 192 | 0.38 |" in speed and "| default |" not in speed
-    # The text states the shipped row's epochs, against the paper code's 5.
-    epochs = run_grid.yaml_rows("capped_ppo")["CappedBetting-v0"]["n_epochs"]
-    assert f"; {epochs} epochs" in speed and ("as the paper's code" in speed) == (epochs == 5)
+    # The text states the shipped row's steps per update and epochs, against the paper code's 5 epochs.
+    row = run_grid.yaml_rows("capped_ppo")["CappedBetting-v0"]
+    epochs = row["n_epochs"]
+    assert f"({row['n_envs'] * row['n_steps']} steps per update, batch {row['batch_size']}," in speed
+    assert f"\n{epochs} epochs" in speed and ("as the paper's code" in speed) == (epochs == 5)
 
 
 def test_env_kwargs_name_the_variant_and_reach_the_zoo_command(tmp_path: Path) -> None:
