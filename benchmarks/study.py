@@ -114,8 +114,10 @@ _ORTHO_OFF = f'policy_kwargs:"dict({_NET}, ortho_init=False, optimizer_kwargs=di
 #: The reference-code training with the advantages' std floored at 1 and KL early stopping (``reference_floor_kl``).
 _RFK = (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02")
 
+#: The shipped betting row's training settings (linear lr decay, 10 epochs), for arms that change its cap step.
+_BET_TRAINING = ("learning_rate:'lin_1e-3'", "n_epochs:10")
 #: The shipped betting row's settings on top of SB3's training (arm ``eta_1_lin_lr_ep_10``); its variations add to them.
-_BET_EP10 = ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10")
+_BET_EP10 = ("cap_eta:1.0", *_BET_TRAINING)
 
 #: The algorithms with :mod:`sb3_cvar.common.training`'s options (the arms set them).
 TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
@@ -294,7 +296,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # η). A step up smaller than the step down gives that walk a drift back down toward the optimal VaR.
     "eta_0.5_down_1_lin_lr_ep_10": (
         "cap step η 0.5 up and 1 down, linear lr decay, 10 epochs",
-        ("cap_eta:0.5", "cap_eta_down:1.0", "learning_rate:'lin_1e-3'", "n_epochs:10"),
+        ("cap_eta:0.5", "cap_eta_down:1.0", *_BET_TRAINING),
     ),
     # Added in the seventh session after eta_0.5_down_1_lin_lr_ep_10's seed 0 at 500k (cap 49.7, where the shipped
     # row's runs end): its log shows the batch VaR above the cap at almost every update of the climb, so the climb is
@@ -322,7 +324,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # how far PPO gets on the capped objective in 1M steps, wherever the cap is.
     "oracle_cap_0.88": (
         "cap held at p = 0.88's optimal VaR (diagnosis), linear lr decay, 10 epochs",
-        ("cap_eta:1e-12", "initial_cap:34.2734375", "learning_rate:'lin_1e-3'", "n_epochs:10"),
+        ("cap_eta:1e-12", "initial_cap:34.2734375", *_BET_TRAINING),
     ),
     # Added in the seventh session with oracle_cap_0.88: twice the rollout per update (10,000 steps, ~1,700 episodes,
     # 100 updates), for a less noisy batch VaR and more failures per gradient estimate.
