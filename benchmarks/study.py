@@ -51,6 +51,13 @@ and their greedy versions are the best yet (21.3-22.4). The screen was there to 
 ``eta_1_lin_lr_ep_10_20k`` is run on seeds 2-4 at p = 0.88 and 0-4 at p = 0.8, and shipped only by the third
 session's rule (its mean over 5 seeds higher at both win probabilities: above 19.63 and 4.72).
 
+Eighth session (written before its runs). The seventh session's rules stand: a betting arm is screened at p = 0.88
+on seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy against ``eta_1_lin_lr_ep_10``'s 20.41, goes on to
+seeds 2-4 and p = 0.8 only if it beats it, and is shipped if its mean over 5 seeds is higher at both win
+probabilities (19.63 at p = 0.88, 4.72 at p = 0.8). The arms this session build on ``eta_1_lin_lr_ep_10_20k``; they
+are also read against its 5-seed means (19.99, 4.39), which is what they try to improve, but only the shipped row's
+figures decide shipping.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -338,6 +345,22 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "eta_1_lin_lr_ep_10_20k": (
         "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update",
         (*_BET_EP10, "n_steps:2000"),
+    ),
+    # Added in the eighth session from eta_1_lin_lr_ep_10_20k's logs: at both win probabilities its batch CVaR is
+    # still climbing over the last 200k steps (p = 0.8: 3.3-3.9 at 800k, 4.2-4.6 at 1M), its policies end at 0.66-0.85
+    # nats against 0.34-0.41 at 5,000 steps per update, the clip fraction falls from 0.11 at 400k to 0.01 at the end,
+    # and its greedy versions are the best yet (21.3-22.4 exact at p = 0.88). Each of its 50 updates moves the policy
+    # less than the clip allows: twice the learning rate.
+    "eta_1_lin_lr_2e-3_ep_10_20k": (
+        "cap step η 1, linear lr decay from 2e-3, 10 epochs, 20,000 steps per update",
+        ("cap_eta:1.0", "learning_rate:'lin_2e-3'", "n_epochs:10", "n_steps:2000"),
+    ),
+    # Added with eta_1_lin_lr_2e-3_ep_10_20k, for the same reading: twice the optimisation of each 20,000-step batch.
+    # At 5,000 steps 20 epochs did not beat 10 (eta_1_lin_lr_ep_20), but a batch four times larger is harder to
+    # overfit.
+    "eta_1_lin_lr_ep_20_20k": (
+        "cap step η 1, linear lr decay, 20 epochs, 20,000 steps per update",
+        ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:20", "n_steps:2000"),
     ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
