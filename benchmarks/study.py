@@ -362,6 +362,21 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 20 epochs, 20,000 steps per update",
         ("cap_eta:1.0", "learning_rate:'lin_1e-3'", "n_epochs:20", "n_steps:2000"),
     ),
+    # Added in the eighth session after eta_1_lin_lr_2e-3_ep_10_20k's seeds 0-1 (exact 20.08, 20.65, mean 20.37: the
+    # same as at 1e-3, entropy 0.78-0.89 nats as at 1e-3, and greedy versions only 0.2 above the stochastic policies
+    # in E[min(R, C)] against 0.4-0.7 below the capped optimum): optimising each batch harder changes nothing, so
+    # eta_1_lin_lr_ep_20_20k was stopped before its first update. The gradient's noise is the outcomes': the
+    # advantages at λ 0.95 are nearly Monte Carlo over the 6 rounds and carry every later bet's win or loss, and λ 1
+    # was worse (eta_1_lin_lr_ep_10_lambda_1, 18.07 on seed 0 against 19.45). Lower λ leans on the critic, which sees
+    # the running return (wealth) and so is well specified for a fixed cap: λ 0.8 and λ 0.5.
+    "eta_1_lin_lr_ep_10_lambda_0.8": (
+        "cap step η 1, linear lr decay, 10 epochs, GAE λ 0.8",
+        (*_BET_EP10, "gae_lambda:0.8"),
+    ),
+    "eta_1_lin_lr_ep_10_lambda_0.5": (
+        "cap step η 1, linear lr decay, 10 epochs, GAE λ 0.5",
+        (*_BET_EP10, "gae_lambda:0.5"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for
