@@ -7,6 +7,7 @@ import pytest
 import torch as th
 from scripted_envs import ScriptedRewardEnv
 from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -191,3 +192,88 @@ def test_std_floor_is_in_raw_units() -> None:
     model = CappedPPO("MlpPolicy", scripted_env(), min_cap=-5.0, reward_scale=0.5, advantage_std_floor=4.0, **TINY)
     assert model._advantage_scale(th.tensor([0.0, 0.1])) == 2.0
     assert model._advantage_scale(th.tensor([0.0, 10.0])) == pytest.approx(float(th.tensor([0.0, 10.0]).std()))
+
+
+class RolloutSizes(BaseCallback):
+    """Records (env steps before the rollout, transitions collected, rollout buffer size) per rollout."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sizes: list[tuple[int, int, int]] = []
+        self._start = 0
+
+    def _on_rollout_start(self) -> None:
+        self._start = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        buffer = self.model.rollout_buffer
+        self.sizes.append((self._start, self.model.num_timesteps - self._start, buffer.buffer_size * buffer.n_envs))
+
+
+SCHEDULE_KWARGS = {**TINY, "n_steps": 8, "batch_size": 8, "n_epochs": 1, "n_steps_schedule": {32: 16, 96: 4}}
+# Two env copies: 8 steps each (16) until 32 env steps, then 16 each (32) until 96, then 4 each (8).
+SCHEDULED_SIZES = [(0, 16, 16), (16, 16, 16), (32, 32, 32), (64, 32, 32), (96, 8, 8), (104, 8, 8)]
+
+
+@pytest.mark.parametrize(
+    ("cls", "env_id", "extra"),
+    [
+        (CappedPPO, "CappedBetting-v0", {}),
+        (CVaRPPO, "CappedBetting-v0", {}),
+        (MaskableCappedPPO, "CappedAutonomousVehicle-v0", {"min_cap": -256.0}),
+    ],
+)
+def test_n_steps_schedule_sets_each_rollouts_size(cls: type, env_id: str, extra: dict) -> None:
+    model = cls("MlpPolicy", make_vec_env(env_id, n_envs=2, seed=0), **SCHEDULE_KWARGS, **extra)
+    sizes = RolloutSizes()
+    model.learn(112, callback=sizes)
+    assert sizes.sizes == SCHEDULED_SIZES
+    assert model.n_steps == 4 and model.num_timesteps == 112
+    # A new learn() counts env steps from 0 again, so it starts from the constructor's n_steps.
+    again = RolloutSizes()
+    model.learn(32, callback=again)
+    assert again.sizes == SCHEDULED_SIZES[:2]
+
+
+def test_n_steps_schedule_survives_save_and_load_and_resumes(tmp_path: object) -> None:
+    model = CappedPPO("MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=2, seed=0), **SCHEDULE_KWARGS)
+    model.learn(64)
+    model.save(tmp_path / "m.zip")  # type: ignore[operator]
+    loaded = CappedPPO.load(tmp_path / "m.zip", env=make_vec_env("CappedBetting-v0", n_envs=2, seed=1))  # type: ignore[operator]
+    assert loaded.n_steps_schedule == {32: 16, 96: 4} and loaded.n_steps == 16
+    assert loaded.rollout_buffer.buffer_size == 16
+    sizes = RolloutSizes()
+    loaded.learn(48, callback=sizes, reset_num_timesteps=False)  # to 112 env steps in all
+    assert sizes.sizes == SCHEDULED_SIZES[3:]
+    # A schedule given to load() is checked as the constructor's is.
+    with pytest.raises(ValueError, match="n_steps_schedule must be"):
+        CappedPPO.load(tmp_path / "m.zip", n_steps_schedule={10: 0})  # type: ignore[operator]
+
+
+def test_without_a_schedule_every_rollout_has_the_constructors_size() -> None:
+    model = CappedPPO(
+        "MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=2, seed=0), **{**SCHEDULE_KWARGS, "n_steps_schedule": None}
+    )
+    sizes = RolloutSizes()
+    model.learn(48, callback=sizes)
+    assert sizes.sizes == [(0, 16, 16), (16, 16, 16), (32, 16, 16)]
+
+
+@pytest.mark.parametrize(
+    "schedule",
+    [{}, [(0, 8)], "500000:2000", {-1: 8}, {10: 0}, {10: 2.5}, {10.5: 8}, {True: 8}, {10: None}, {float("nan"): 8}],
+)
+def test_bad_n_steps_schedule_is_refused_at_construction(schedule: object) -> None:
+    with pytest.raises(ValueError, match=r"n_steps_schedule must be None or a non-empty mapping \{env steps"):
+        CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "n_steps_schedule": schedule})
+
+
+def test_n_steps_schedule_accepts_whole_floats_and_needs_two_transitions_per_rollout() -> None:
+    model = CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "n_steps_schedule": {5e5: 2000.0, 0: 64}})
+    assert model.n_steps_schedule == {0: 64, 500000: 2000}
+    one_env = DummyVecEnv([lambda: ScriptedRewardEnv(SCRIPTS[0])])
+    with pytest.raises(ValueError, match="n_steps_schedule: every n_steps times the 1 env copies must be > 1"):
+        CappedPPO("MlpPolicy", one_env, **{**TINY, "n_steps_schedule": {100: 1}})

@@ -24,6 +24,14 @@ difference is one option here, so that a study can switch them on one at a time:
 - ``minibatch_sampling``: ``"permutation"`` (SB3: every transition once per epoch) or ``"replacement"`` (the
   same number of minibatches per epoch, each drawn uniformly with replacement).
 
+One option changes how much is collected rather than how it is learned from:
+
+- ``n_steps_schedule`` (default ``None``: SB3's fixed ``n_steps``): ``{env steps: n_steps}``; each rollout that starts
+  at or after an entry's env steps (``num_timesteps``) collects that entry's ``n_steps`` per env copy (the latest
+  entry reached wins; before the first, the constructor's ``n_steps``). The rollout buffer is rebuilt when the size
+  changes. Small rollouts early give many updates while the policy is far from good; large ones later give each
+  update more episodes, so a smaller share of it is the outcomes' noise. Not in the paper.
+
 The two remaining differences are SB3 arguments already: PyTorch's default initialisation is
 ``policy_kwargs=dict(ortho_init=False)``, a linear learning-rate decay is RL Zoo's ``learning_rate: lin_1e-3``.
 
@@ -35,7 +43,7 @@ which with default options computes exactly what SB3's does (a test checks it, p
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -52,8 +60,10 @@ __all__ = [
     "TRAINING_OPTION_DEFAULTS",
     "VALUE_LOSSES",
     "TrainingOptionsMixin",
+    "check_n_steps_schedule",
     "check_training_options",
     "generalized_advantages",
+    "scheduled_n_steps",
 ]
 
 ADVANTAGE_NORMALIZATIONS = ("minibatch", "rollout", "none")
@@ -121,6 +131,52 @@ def check_training_options(
     }
 
 
+def check_n_steps_schedule(value: Any) -> dict[int, int] | None:
+    """
+    Validate ``n_steps_schedule`` (see the module docstring).
+
+    :param value: ``None``, or a non-empty mapping from env steps (whole numbers ``>= 0``) to ``n_steps`` (whole
+        numbers ``>= 1``); whole floats such as YAML's ``5e5`` are accepted.
+    :return: ``None``, or the schedule as ``int -> int`` sorted by env steps.
+    :raises ValueError: Naming the parameter and its accepted values.
+    """
+    if value is None:
+        return None
+    expected = "None or a non-empty mapping {env steps (int >= 0): n_steps (int >= 1)}"
+    if not isinstance(value, Mapping) or not value:
+        raise ValueError(f"n_steps_schedule must be {expected}, got {value!r}")
+    schedule = {}
+    for start, n_steps in value.items():
+        start_int, n_steps_int = _whole(start), _whole(n_steps)
+        if start_int is None or start_int < 0 or n_steps_int is None or n_steps_int < 1:
+            raise ValueError(f"n_steps_schedule must be {expected}, got the entry {start!r}: {n_steps!r}")
+        schedule[start_int] = n_steps_int
+    return dict(sorted(schedule.items()))
+
+
+def _whole(value: Any) -> int | None:
+    """:return: ``value`` as an int if it is a whole number (not a bool), else ``None``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return None
+    if not math.isfinite(value) or value != int(value):
+        return None
+    return int(value)
+
+
+def scheduled_n_steps(schedule: dict[int, int] | None, initial: int, num_timesteps: int) -> int:
+    """
+    :param schedule: A checked ``n_steps_schedule`` (sorted), or ``None``.
+    :param initial: The constructor's ``n_steps``, used before the schedule's first entry.
+    :param num_timesteps: Env steps taken before the rollout.
+    :return: The rollout's ``n_steps``: the latest entry at or before ``num_timesteps``.
+    """
+    n_steps = initial
+    for start, value in (schedule or {}).items():
+        if num_timesteps >= start:
+            n_steps = value
+    return n_steps
+
+
 def generalized_advantages(
     rewards: np.ndarray,
     values: np.ndarray,
@@ -186,6 +242,13 @@ class TrainingOptionsMixin:
     _n_updates: int
     _last_obs: Any
     _last_episode_starts: Any
+    n_steps: int
+    n_envs: int
+    num_timesteps: int
+    observation_space: spaces.Space
+    device: Any
+    rollout_buffer_class: Any
+    rollout_buffer_kwargs: dict[str, Any]
 
     def __init__(
         self,
@@ -196,18 +259,59 @@ class TrainingOptionsMixin:
         recompute_advantages: bool = False,
         value_loss: str = "mse",
         minibatch_sampling: str = "permutation",
+        n_steps_schedule: dict[int, int] | None = None,
         **kwargs: Any,
     ) -> None:
         options = check_training_options(
             reward_scale, advantage_normalization, advantage_std_floor, recompute_advantages, value_loss, minibatch_sampling
         )
+        schedule = check_n_steps_schedule(n_steps_schedule)
         super().__init__(*args, **kwargs)
+        self.n_steps_schedule = schedule
+        # The constructor's n_steps: the schedule changes self.n_steps, and a new learn() starts from this again.
+        self._initial_n_steps: int = self.n_steps
+        n_envs = getattr(self, "n_envs", None)
+        if schedule is not None and n_envs is not None and min(schedule.values()) * n_envs < 2:
+            # SB3's own requirement on n_steps * n_envs (PPO's constructor asserts it for n_steps).
+            raise ValueError(f"n_steps_schedule: every n_steps times the {n_envs} env copies must be > 1, got {schedule!r}")
         self.reward_scale: float = options["reward_scale"]
         self.advantage_normalization: str = options["advantage_normalization"]
         self.advantage_std_floor: float = options["advantage_std_floor"]
         self.recompute_advantages: bool = options["recompute_advantages"]
         self.value_loss: str = options["value_loss"]
         self.minibatch_sampling: str = options["minibatch_sampling"]
+
+    def _setup_model(self) -> None:
+        # SB3's save() stores attributes as JSON, whose object keys are strings, so load() brings the schedule back
+        # as {"500000": 2000}; it (or a schedule given to load() as a keyword) is checked and restored here.
+        schedule = getattr(self, "n_steps_schedule", None)
+        if isinstance(schedule, Mapping):
+            restored = {int(key) if isinstance(key, str) and key.isdigit() else key: n for key, n in schedule.items()}
+            self.n_steps_schedule = check_n_steps_schedule(restored)
+        super()._setup_model()  # type: ignore[misc]
+
+    def collect_rollouts(
+        self, env: Any, callback: Any, rollout_buffer: Any, n_rollout_steps: int, *args: Any, **kwargs: Any
+    ) -> bool:
+        """SB3's ``collect_rollouts``, into a buffer of the ``n_steps_schedule``'s size when one is given."""
+        schedule = getattr(self, "n_steps_schedule", None)  # models saved before the option existed have none
+        if schedule is not None and rollout_buffer is self.rollout_buffer:
+            n_steps = scheduled_n_steps(schedule, self._initial_n_steps, self.num_timesteps)
+            if n_steps != self.rollout_buffer.buffer_size:
+                self.n_steps = n_steps
+                # As SB3's (and sb3-contrib's) _setup_model builds it.
+                self.rollout_buffer = self.rollout_buffer_class(
+                    n_steps,
+                    self.observation_space,
+                    self.action_space,
+                    device=self.device,
+                    gamma=self.gamma,
+                    gae_lambda=self.gae_lambda,
+                    n_envs=self.n_envs,
+                    **self.rollout_buffer_kwargs,
+                )
+            rollout_buffer, n_rollout_steps = self.rollout_buffer, n_steps
+        return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps, *args, **kwargs)  # type: ignore[misc]
 
     def _uses_sb3_train(self) -> bool:
         return all(getattr(self, name, default) == default for name, default in TRAINING_OPTION_DEFAULTS.items())
