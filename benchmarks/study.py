@@ -377,6 +377,17 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, GAE λ 0.5",
         (*_BET_EP10, "gae_lambda:0.5"),
     ),
+    # Added in the eighth session from benchmarks.betting_signal (results/betting_signal.md): in every p = 0.88 run the
+    # exact advantages of the capped objective are 0.1-0.3 tokens (rms per round), the best single action gains
+    # 0.02-0.35, and the critic's error is 1-4 times the advantages. The signal is small next to the outcomes'
+    # noise, so larger rollouts help (eta_1_lin_lr_ep_10_20k: 19.99 over 5 seeds against 19.63), but at p = 0.8 their
+    # 50 updates are too few (4.39 against 4.72: 20k is at -6 batch CVaR at 200k where 5k is at +3). So both: 5,000
+    # steps per update for the first half (100 updates) and 20,000 for the second (25), with the new training
+    # option n_steps_schedule.
+    "eta_1_lin_lr_ep_10_5k_20k": (
+        "cap step η 1, linear lr decay, 10 epochs, 5,000 steps per update to 500k, then 20,000",
+        (*_BET_EP10, "n_steps_schedule:{500000:2000}"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for

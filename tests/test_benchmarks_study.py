@@ -24,7 +24,7 @@ from benchmarks.study import (
     promote,
 )
 from sb3_cvar.capped_ppo.capped_ppo import ReturnCappingMixin
-from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
+from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS, TrainingOptionsMixin
 
 
 def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
@@ -46,6 +46,7 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
 def test_arm_params_name_real_constructor_arguments() -> None:
     known = {*TRAINING_OPTION_DEFAULTS, *inspect.signature(PPO).parameters}
     known |= set(inspect.signature(ReturnCappingMixin.__init__).parameters) - {"self", "ppo_kwargs", "_init_setup_model"}
+    known |= set(inspect.signature(TrainingOptionsMixin.__init__).parameters) - {"self", "args", "kwargs"}
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item
