@@ -369,6 +369,8 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # advantages at λ 0.95 are nearly Monte Carlo over the 6 rounds and carry every later bet's win or loss, and λ 1
     # was worse (eta_1_lin_lr_ep_10_lambda_1, 18.07 on seed 0 against 19.45). Lower λ leans on the critic, which sees
     # the running return (wealth) and so is well specified for a fixed cap: λ 0.8 and λ 0.5.
+    # λ 0.8 was not run: λ 0.5's seeds 0-1 (exact 18.41, 17.38) were worse, as results/betting_signal.md predicts
+    # (the critic's error is larger than the advantages it would bootstrap).
     "eta_1_lin_lr_ep_10_lambda_0.8": (
         "cap step η 1, linear lr decay, 10 epochs, GAE λ 0.8",
         (*_BET_EP10, "gae_lambda:0.8"),
