@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from sb3_cvar.common.risk import cvar
+from sb3_cvar.common.training import check_n_steps_schedule, scheduled_n_steps
 
 __all__ = [
     "ENV_ALPHA",
@@ -24,6 +25,7 @@ __all__ = [
     "exact_optimum",
     "guard_route_cvar_bound",
     "reach_threshold",
+    "rollout_ends",
     "route_threshold",
     "steps_to_threshold",
     "t_interval",
@@ -43,21 +45,47 @@ SMOOTHING = 3  # updates averaged before "steps to 90%" counts as reached
 LAST_K = 10  # updates averaged for the less noisy "last 10" final CVaR
 
 
-def update_index(lengths: Sequence[int] | np.ndarray, n_steps: int) -> np.ndarray:
+def update_index(lengths: Sequence[int] | np.ndarray, n_steps: int, ends: np.ndarray | None = None) -> np.ndarray:
     """
     Rollout (update) in which each episode of one env copy ends.
 
     :param lengths: Episode lengths of one monitor file, in order.
     :param n_steps: Steps each env copy contributes to a rollout.
-    :return: 0-based update index per episode: ``(cumsum(lengths) - 1) // n_steps``.
+    :param ends: Per env copy, the step count at the end of each rollout (:func:`rollout_ends`), for rollouts of
+        varying size; ``None``: every rollout has ``n_steps``.
+    :return: 0-based update index per episode: ``(cumsum(lengths) - 1) // n_steps`` for fixed rollouts, else the
+        first rollout whose end is at or after the episode's last step.
     """
     if n_steps < 1:
         raise ValueError(f"n_steps must be positive, got {n_steps!r}")
-    ends = np.cumsum(np.asarray(lengths, dtype=np.int64))
-    return (ends - 1) // n_steps
+    episode_ends = np.cumsum(np.asarray(lengths, dtype=np.int64))
+    if ends is None:
+        return (episode_ends - 1) // n_steps
+    return np.searchsorted(ends, episode_ends, side="left")
 
 
-def batch_curve(monitors: Iterable[pd.DataFrame], n_envs: int, n_steps: int, alpha: float) -> pd.DataFrame:
+def rollout_ends(n_envs: int, n_steps: int, schedule: Any, steps_per_env: int) -> np.ndarray:
+    """
+    Per env copy, the step count at the end of each rollout, under a training option ``n_steps_schedule``.
+
+    :param n_envs: Number of env copies.
+    :param n_steps: The constructor's ``n_steps`` (before the schedule's first entry).
+    :param schedule: The run's ``n_steps_schedule`` (``{env steps: n_steps}``, checked as the algorithms check it).
+    :param steps_per_env: Steps to cover (the longest monitor file's).
+    :return: Increasing step counts, the last at or beyond ``steps_per_env``.
+    """
+    checked = check_n_steps_schedule(schedule)
+    ends, per_env, total = [], 0, 0
+    while per_env < steps_per_env or not ends:
+        size = scheduled_n_steps(checked, n_steps, total)
+        per_env, total = per_env + size, total + n_envs * size
+        ends.append(per_env)
+    return np.array(ends, dtype=np.int64)
+
+
+def batch_curve(
+    monitors: Iterable[pd.DataFrame], n_envs: int, n_steps: int, alpha: float, schedule: Any = None
+) -> pd.DataFrame:
     """
     CVaR_α of each update's episodes, pooled over the env copies.
 
@@ -65,10 +93,19 @@ def batch_curve(monitors: Iterable[pd.DataFrame], n_envs: int, n_steps: int, alp
     :param n_envs: Number of env copies (steps per update = ``n_envs * n_steps``).
     :param n_steps: Steps per env copy per update.
     :param alpha: CVaR level.
+    :param schedule: The run's ``n_steps_schedule`` (rollouts of varying size; see :func:`rollout_ends`), or
+        ``None``.
     :return: One row per update that has at least one finished episode: ``update`` (0-based), ``env_steps`` (at
         the end of the update), ``batch_cvar``, ``batch_mean``, ``n_episodes``.
     """
-    parts = [pd.DataFrame({"update": update_index(m["l"].to_numpy(), n_steps), "r": m["r"].to_numpy()}) for m in monitors]
+    monitors = list(monitors)
+    ends = None
+    if schedule is not None:
+        longest = max((int(m["l"].sum()) for m in monitors), default=0)
+        ends = rollout_ends(n_envs, n_steps, schedule, longest)
+    parts = [
+        pd.DataFrame({"update": update_index(m["l"].to_numpy(), n_steps, ends), "r": m["r"].to_numpy()}) for m in monitors
+    ]
     parts = [part for part in parts if len(part)]
     if not parts:
         return pd.DataFrame(columns=["update", "env_steps", "batch_cvar", "batch_mean", "n_episodes"])
@@ -76,7 +113,7 @@ def batch_curve(monitors: Iterable[pd.DataFrame], n_envs: int, n_steps: int, alp
     rows = [
         {
             "update": int(update),
-            "env_steps": int((update + 1) * n_envs * n_steps),
+            "env_steps": int(n_envs * (ends[update] if ends is not None else (update + 1) * n_steps)),
             "batch_cvar": cvar(group["r"].to_numpy(), alpha),
             "batch_mean": float(group["r"].mean()),
             "n_episodes": len(group),

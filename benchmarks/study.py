@@ -390,6 +390,15 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, 5,000 steps per update to 500k, then 20,000",
         (*_BET_EP10, "n_steps_schedule:{500000:2000}"),
     ),
+    # Added in the eighth session after eta_1_lin_lr_ep_10_5k_20k's seeds 0-1 (exact 19.62, 19.86: its 5,000-step
+    # first half already takes the cap to 48-51 by 400k, as at 5,000 steps throughout). A diagnosis, not a candidate
+    # (the paper's budget is 1M): eta_1_lin_lr_ep_10_20k for 2M steps, one seed per win probability. Its batch CVaR
+    # was still climbing at 1M at both; if 2M reaches 20.5 at p = 0.88, the gap at 1M is how many samples PPO needs
+    # to resolve advantages of 0.1-0.3 tokens, not a setting.
+    "eta_1_lin_lr_ep_10_20k_2m": (
+        "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update, 2M steps (diagnosis)",
+        (*_BET_EP10, "n_steps:2000", "n_timesteps:2000000"),
+    ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and
     # critic together, so the critic's gradient sets how much of each policy step survives. Rewards / 256 for

@@ -101,7 +101,7 @@ def analyse_run(run: RunLogs) -> tuple[dict, pd.DataFrame] | None:
     alpha = ENV_ALPHA.get(run.env, float(config.get("cvar_alpha", 1.0)))
     min_cap = float(config["min_cap"]) if "min_cap" in config else math.nan
     monitors = [read_monitor(path) for path in sorted(zoo_dir.glob("*.monitor.csv"))]
-    curve = batch_curve(monitors, n_envs, int(n_steps), alpha)
+    curve = batch_curve(monitors, n_envs, int(n_steps), alpha, config.get("n_steps_schedule"))
     if curve.empty:
         return None
     env_kwargs = run.env_kwargs()

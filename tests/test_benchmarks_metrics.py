@@ -12,8 +12,11 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_cvar
+from sb3_cvar import CappedPPO
 
 # benchmarks/ is a folder of the repository, not of the installed package (pyproject has no pytest pythonpath).
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -60,6 +63,47 @@ def test_update_without_finished_episodes_is_absent(tmp_path: Path) -> None:
     curve = metrics.batch_curve([metrics.read_monitor(tmp_path / "0.monitor.csv")], n_envs=1, n_steps=10, alpha=1.0)
     assert curve["update"].tolist() == [0, 2]
     assert curve["env_steps"].tolist() == [10, 30]
+
+
+def test_rollout_ends_follow_an_n_steps_schedule() -> None:
+    # 2 env copies, 2 steps each until 8 env steps, then 4 each: per copy 2, 4 (8 env steps), 8, 12.
+    np.testing.assert_array_equal(metrics.rollout_ends(2, 2, {8: 4}, 12), [2, 4, 8, 12])
+    np.testing.assert_array_equal(metrics.rollout_ends(2, 2, {8: 4}, 9), [2, 4, 8, 12])
+    # YAML's whole floats, and a schedule given as the run's config.yml has it.
+    np.testing.assert_array_equal(metrics.rollout_ends(1, 5, {10.0: 1.0}, 13), [5, 10, 11, 12, 13])
+    with pytest.raises(ValueError, match="n_steps_schedule"):
+        metrics.rollout_ends(1, 5, {10: 0}, 13)
+
+
+def test_batch_curve_groups_episodes_by_a_scheduled_rollout_size(tmp_path: Path) -> None:
+    for i in range(2):
+        _write_monitor(tmp_path / f"{i}.monitor.csv", [float(10 * i + k) for k in range(12)], [1] * 12)
+    monitors = [metrics.read_monitor(tmp_path / f"{i}.monitor.csv") for i in range(2)]
+    curve = metrics.batch_curve(monitors, n_envs=2, n_steps=2, alpha=1.0, schedule={8: 4})
+    assert curve["update"].tolist() == [0, 1, 2, 3]
+    assert curve["n_episodes"].tolist() == [4, 4, 8, 8]
+    assert curve["env_steps"].tolist() == [4, 8, 16, 24]
+    assert curve["batch_mean"].tolist() == pytest.approx([5.5, 7.5, 10.5, 14.5])  # episodes 0-1, 2-3, 4-7, 8-11
+    fixed = metrics.batch_curve(monitors, n_envs=2, n_steps=2, alpha=1.0)
+    assert fixed["n_episodes"].tolist() == [4] * 6
+
+
+def test_rollout_ends_match_the_rollouts_the_algorithm_collects() -> None:
+    # An independent check of the reconstruction: the rollout sizes a CappedPPO run with a schedule actually has.
+    sizes: list[int] = []
+
+    class Sizes(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            sizes.append(self.model.rollout_buffer.buffer_size)
+
+    env = make_vec_env("CappedBetting-v0", n_envs=3, seed=0)
+    model = CappedPPO("MlpPolicy", env, n_steps=4, batch_size=12, n_epochs=1, n_steps_schedule={24: 10, 60: 2},
+                      policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)  # fmt: skip
+    model.learn(120, callback=Sizes())
+    np.testing.assert_array_equal(metrics.rollout_ends(3, 4, {24: 10, 60: 2}, sum(sizes)), np.cumsum(sizes))
 
 
 def test_t_interval_matches_the_textbook_formula() -> None:

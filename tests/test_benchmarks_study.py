@@ -47,6 +47,7 @@ def test_arm_params_name_real_constructor_arguments() -> None:
     known = {*TRAINING_OPTION_DEFAULTS, *inspect.signature(PPO).parameters}
     known |= set(inspect.signature(ReturnCappingMixin.__init__).parameters) - {"self", "ppo_kwargs", "_init_setup_model"}
     known |= set(inspect.signature(TrainingOptionsMixin.__init__).parameters) - {"self", "args", "kwargs"}
+    known.add("n_timesteps")  # RL Zoo's budget key (a diagnosis arm's), which it takes out before the constructor
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item
