@@ -57,6 +57,12 @@ seeds 2-4 and p = 0.8 only if it beats it, and is shipped if its mean over 5 see
 probabilities (19.63 at p = 0.88, 4.72 at p = 0.8). The arms this session build on ``eta_1_lin_lr_ep_10_20k``; they
 are also read against its 5-seed means (19.99, 4.39), which is what they try to improve, but only the shipped row's
 figures decide shipping.
+Addendum, written after the screens of ``eta_1_lin_lr_2e-3_ep_10_20k``, ``eta_1_lin_lr_ep_10_lambda_0.5`` and
+``eta_1_lin_lr_ep_10_5k_20k`` and before the runs it governs. An arm that changes ``eta_1_lin_lr_ep_10_20k`` only in
+its first rollouts (``eta_1_lin_lr_ep_10_5k_20k_100k``) aims at that arm's one failure, p = 0.8, so it is screened at
+both win probabilities on seeds 0-1 and goes on to seeds 2-4 if its exact CVaR there beats
+``eta_1_lin_lr_ep_10_20k``'s on the same seeds at both (means 20.33 at p = 0.88, 4.33 at p = 0.8). Shipping is
+unchanged: a 5-seed batch mean above 19.63 at p = 0.88 and above 4.72 at p = 0.8.
 
 Examples::
 
