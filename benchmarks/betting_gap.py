@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from benchmarks.logs import RunLogs
 from benchmarks.metrics import discover, merge_rows, read_committed
 from benchmarks.run_grid import REPO_ROOT
 from sb3_cvar import CappedPPO
@@ -62,35 +63,45 @@ def optimum_for(**kwargs: Any) -> OptimalCVaR:
     return _OPTIMA[key]
 
 
+def finished_models(roots: Sequence[Path]) -> Iterator[tuple[Path, RunLogs, dict[str, float], CappedPPO]]:
+    """
+    Every finished Return Capping betting run under the run folders, with its final model.
+
+    :param roots: Run folders (each holding ``CappedBetting-v0/capped_ppo/<variant>/seed_S`` runs).
+    :return: ``(run folder, run, the run's env keywords as floats, final model)`` per run.
+    """
+    for root in roots:
+        for run in discover(root):
+            if run.env != ENV or run.algo != "capped_ppo" or run.done is None or run.zoo_dir is None:
+                continue
+            kwargs = {key: float(value) for key, value in run.env_kwargs().items()}
+            yield root, run, kwargs, CappedPPO.load(run.zoo_dir / f"{ENV}.zip", device="cpu")
+
+
 def analyse(roots: Sequence[Path]) -> pd.DataFrame:
     """
     :param roots: Run folders (each holding ``CappedBetting-v0/capped_ppo/<variant>/seed_S`` runs).
     :return: One row per finished Return Capping betting run.
     """
     rows = []
-    for root in roots:
-        for run in discover(root):
-            if run.env != ENV or run.algo != "capped_ppo" or run.done is None or run.zoo_dir is None:
-                continue
-            kwargs = {key: float(value) for key, value in run.env_kwargs().items()}
-            model = CappedPPO.load(run.zoo_dir / f"{ENV}.zip", device="cpu")
-            optimum = optimum_for(**kwargs)
-            final_cap = float(model.cap)
-            stochastic = return_distribution(ENV, model, **kwargs)
-            greedy = return_distribution(ENV, model, deterministic=True, **kwargs)
-            capped = capped_optimum(ENV, final_cap, **kwargs)
-            rows.append({
-                "runs": root.name, "variant": run.variant, "seed": run.seed,
-                "win_prob": kwargs.get("win_prob", 0.8),
-                "cvar_stochastic": stochastic.cvar(ALPHA), "cvar_greedy": greedy.cvar(ALPHA),
-                "var_stochastic": stochastic.var(ALPHA), "mean_stochastic": stochastic.mean,
-                "final_cap": final_cap,
-                "cvar_capped_optimum": capped.distribution.cvar(ALPHA),
-                "capped_value_stochastic": stochastic.capped_mean(final_cap),
-                "capped_value_greedy": greedy.capped_mean(final_cap),
-                "capped_value_optimum": capped.capped_value,
-                "optimal_var": optimum.var, "optimal_cvar": optimum.cvar,
-            })  # fmt: skip
+    for root, run, kwargs, model in finished_models(roots):
+        optimum = optimum_for(**kwargs)
+        final_cap = float(model.cap)
+        stochastic = return_distribution(ENV, model, **kwargs)
+        greedy = return_distribution(ENV, model, deterministic=True, **kwargs)
+        capped = capped_optimum(ENV, final_cap, **kwargs)
+        rows.append({
+            "runs": root.name, "variant": run.variant, "seed": run.seed,
+            "win_prob": kwargs.get("win_prob", 0.8),
+            "cvar_stochastic": stochastic.cvar(ALPHA), "cvar_greedy": greedy.cvar(ALPHA),
+            "var_stochastic": stochastic.var(ALPHA), "mean_stochastic": stochastic.mean,
+            "final_cap": final_cap,
+            "cvar_capped_optimum": capped.distribution.cvar(ALPHA),
+            "capped_value_stochastic": stochastic.capped_mean(final_cap),
+            "capped_value_greedy": greedy.capped_mean(final_cap),
+            "capped_value_optimum": capped.capped_value,
+            "optimal_var": optimum.var, "optimal_cvar": optimum.cvar,
+        })  # fmt: skip
     return pd.DataFrame(rows)
 
 

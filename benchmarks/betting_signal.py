@@ -36,8 +36,8 @@ import numpy as np
 import pandas as pd
 import torch as th
 
-from benchmarks.betting_gap import ENV, RESULTS_DIR
-from benchmarks.metrics import discover, merge_rows, read_committed
+from benchmarks.betting_gap import ENV, RESULTS_DIR, finished_models
+from benchmarks.metrics import merge_rows, read_committed
 from sb3_cvar import CappedPPO
 from sb3_cvar.common.capping import adjusted_rewards
 from sb3_cvar.exact.distribution import policy_probs_fn
@@ -167,18 +167,13 @@ def analyse(roots: Sequence[Path]) -> pd.DataFrame:
     :return: One row per finished Return Capping betting run and round.
     """
     frames = []
-    for root in roots:
-        for run in discover(root):
-            if run.env != ENV or run.algo != "capped_ppo" or run.done is None or run.zoo_dir is None:
-                continue
-            kwargs = {key: float(value) for key, value in run.env_kwargs().items()}
-            agent = CappedPPO.load(run.zoo_dir / f"{ENV}.zip", device="cpu")
-            frame = signal_by_round(agent, **kwargs)
-            frame.insert(0, "final_cap", float(agent.cap))
-            frame.insert(0, "seed", run.seed)
-            frame.insert(0, "win_prob", kwargs.get("win_prob", 0.8))
-            frame.insert(0, "runs", root.name)
-            frames.append(frame)
+    for root, run, kwargs, agent in finished_models(roots):
+        frame = signal_by_round(agent, **kwargs)
+        frame.insert(0, "final_cap", float(agent.cap))
+        frame.insert(0, "seed", run.seed)
+        frame.insert(0, "win_prob", kwargs.get("win_prob", 0.8))
+        frame.insert(0, "runs", root.name)
+        frames.append(frame)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
