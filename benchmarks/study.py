@@ -396,6 +396,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "cap step η 1, linear lr decay, 10 epochs, 5,000 steps per update to 500k, then 20,000",
         (*_BET_EP10, "n_steps_schedule:{500000:2000}"),
     ),
+    # Added in the eighth session after eta_1_lin_lr_ep_10_5k_20k's seeds 0-1: at 5,000 steps per update the p = 0.88
+    # caps are 28-36 at 100k and 36-54 at 200k, so the overshoot starts after 100k; at p = 0.8, 20,000 steps per
+    # update spend the first 400k reaching the batch CVaR (~1.5) that 5,000 reach by 200k. 5,000 steps per update for
+    # the first 100k only (20 updates), then 20,000 (45).
+    "eta_1_lin_lr_ep_10_5k_20k_100k": (
+        "cap step η 1, linear lr decay, 10 epochs, 5,000 steps per update to 100k, then 20,000",
+        (*_BET_EP10, "n_steps_schedule:{100000:2000}"),
+    ),
     # Added in the eighth session after eta_1_lin_lr_ep_10_5k_20k's seeds 0-1 (exact 19.62, 19.86: its 5,000-step
     # first half already takes the cap to 48-51 by 400k, as at 5,000 steps throughout). A diagnosis, not a candidate
     # (the paper's budget is 1M): eta_1_lin_lr_ep_10_20k for 2M steps, one seed per win probability. Its batch CVaR
