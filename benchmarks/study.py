@@ -63,9 +63,10 @@ its first rollouts (``eta_1_lin_lr_ep_10_5k_20k_100k``) aims at that arm's one f
 both win probabilities on seeds 0-1 and goes on to seeds 2-4 if its exact CVaR there beats
 ``eta_1_lin_lr_ep_10_20k``'s on the same seeds at both (means 20.33 at p = 0.88, 4.33 at p = 0.8). Shipping is
 unchanged: a 5-seed batch mean above 19.63 at p = 0.88 and above 4.72 at p = 0.8.
-Second addendum, written before its runs: the continuous maze's arm this session
-(``rfk_ic_0_down_0.5_20k_late``) goes by the sixth session's rule (reference-guard seeds 0-2: mean above −7.94 with
-3/3 ≥ −20; then 6 reference seeds and 5 paper-guard seeds by the fifth session's rule).
+Second addendum, written before its runs: the continuous maze's arms this session (``rfk_ic_0_down_0.5_20k_late``,
+and ``rfk_ic_0_down_0.5_kl_0.01`` after it, added with its own note before its runs) go by the sixth session's rule
+(reference-guard seeds 0-2: mean above −7.94 with 3/3 ≥ −20; then 6 reference seeds and 5 paper-guard seeds by the
+fifth session's rule).
 
 Examples::
 
@@ -273,6 +274,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_0_down_0.5_20k_late": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, 20,000 steps per update from 500k",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "n_steps_schedule:{500000:2000}"),
+    ),
+    # Added in the eighth session after rfk_ic_0_down_0.5_20k_late's reference seeds 0-1 (−7.82, −17.90; stopped): with
+    # 20,000-step batches (~63 tail episodes each) the excursions remain, e.g. seed 1's −19, −39, −36, −33 in a row.
+    # They are moves of the policy, not sampling noise in the metric. KL early stopping at 0.01 instead of 0.02 halves
+    # how far one update may move it.
+    "rfk_ic_0_down_0.5_kl_0.01": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, target_kl 0.01",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "target_kl:0.01"),
     ),
     # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
