@@ -68,6 +68,13 @@ and ``rfk_ic_0_down_0.5_kl_0.01`` after it, added with its own note before its r
 (reference-guard seeds 0-2: mean above −7.94 with 3/3 ≥ −20; then 6 reference seeds and 5 paper-guard seeds by the
 fifth session's rule).
 
+Ninth session (written before its runs). The seventh session's betting rules stand: an arm is screened at p = 0.88
+on seeds 0-1 by the exact CVaR_0.2 of the final stochastic policy against ``eta_1_lin_lr_ep_10``'s 20.41, goes on to
+seeds 2-4 and p = 0.8 (seeds 0-4) only if it beats it, and is shipped if its 5-seed batch mean is higher at both win
+probabilities (19.63 at p = 0.88, 4.72 at p = 0.8). The two ``_sharpen`` arms differ only in the penalty's size;
+the better one at the screen goes on. The continuous maze's ``rfk_ic_0_down_0.5_kl_0.01`` keeps the second
+addendum's rule.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -433,6 +440,21 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "eta_1_lin_lr_ep_10_20k_2m": (
         "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update, 2M steps (diagnosis)",
         (*_BET_EP10, "n_steps:2000", "n_timesteps:2000000"),
+    ),
+    # Added in the ninth session. The greedy versions of eta_1_lin_lr_ep_10_20k's final policies are 1.3-2.1 above the
+    # stochastic ones in exact CVaR (21.56-22.38 against 19.98-20.44), its policies end at 0.66-0.85 nats, and twice
+    # the budget mostly sharpened them (2M: 0.37 nats, exact 20.78). Standardised per minibatch, the capped
+    # objective's advantages are ~0.01-0.02 of the outcomes' spread (results/betting_signal.md), so PPO sharpens a
+    # right argmax only slowly. An entropy penalty (a negative entropy coefficient, new training option
+    # ent_coef_schedule) from 400k, after the cap's climb: 0.01 is about the signal's size per sample, 0.03 three
+    # times it.
+    "eta_1_lin_lr_ep_10_20k_sharpen_0.01": (
+        "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update, entropy coefficient -0.01 from 400k",
+        (*_BET_EP10, "n_steps:2000", "ent_coef_schedule:{400000:-0.01}"),
+    ),
+    "eta_1_lin_lr_ep_10_20k_sharpen_0.03": (
+        "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update, entropy coefficient -0.03 from 400k",
+        (*_BET_EP10, "n_steps:2000", "ent_coef_schedule:{400000:-0.03}"),
     ),
     # Added after eta_1_lin_lr_ep_10_clip_0.3's seeds 0-1 (exact 20.59, 18.02: no better). Its logs show the MSE value
     # loss at 90-300 (raw units) against a policy loss of 0.003, and SB3 clips one gradient norm (1.0) over actor and

@@ -277,3 +277,84 @@ def test_n_steps_schedule_accepts_whole_floats_and_needs_two_transitions_per_rol
     one_env = DummyVecEnv([lambda: ScriptedRewardEnv(SCRIPTS[0])])
     with pytest.raises(ValueError, match="n_steps_schedule: every n_steps times the 1 env copies must be > 1"):
         CappedPPO("MlpPolicy", one_env, **{**TINY, "n_steps_schedule": {100: 1}})
+
+
+def record_updates(model: object) -> list[tuple[int, float]]:
+    """:return: A list that gets (env steps, ent_coef) after each of ``model``'s updates."""
+    updates: list[tuple[int, float]] = []
+    train = model.train  # type: ignore[attr-defined]
+
+    def recording_train() -> None:
+        train()
+        updates.append((model.num_timesteps, model.ent_coef))  # type: ignore[attr-defined]
+
+    model.train = recording_train  # type: ignore[attr-defined]
+    return updates
+
+
+ENT_KWARGS = {**TINY, "n_steps": 8, "batch_size": 8, "n_epochs": 1, "ent_coef": 0.25}
+# Two env copies, 16 env steps per update: updates at 16, 32, 48, 64 env steps.
+ENT_SCHEDULE = {32: -0.5, 64: 0.125}
+ENT_UPDATES = [(16, 0.25), (32, -0.5), (48, -0.5), (64, 0.125)]
+
+
+@pytest.mark.parametrize(
+    ("cls", "env_id", "extra"),
+    [
+        (CappedPPO, "CappedBetting-v0", {}),
+        (CappedPPO, "CappedBetting-v0", {"reward_scale": 0.5}),  # the update written here, not SB3's
+        (CVaRPPO, "CappedBetting-v0", {}),
+        (MaskableCappedPPO, "CappedAutonomousVehicle-v0", {"min_cap": -256.0}),
+    ],
+)
+def test_ent_coef_schedule_sets_each_updates_coefficient(cls: type, env_id: str, extra: dict) -> None:
+    model = cls("MlpPolicy", make_vec_env(env_id, n_envs=2, seed=0), **ENT_KWARGS, ent_coef_schedule=ENT_SCHEDULE, **extra)
+    updates = record_updates(model)
+    model.learn(64)
+    assert updates == ENT_UPDATES
+    # A new learn() counts env steps from 0 again, so it starts from the constructor's ent_coef.
+    updates.clear()
+    model.learn(32)
+    assert updates == ENT_UPDATES[:2]
+
+
+@pytest.mark.parametrize("extra", [{}, {"reward_scale": 0.5}])
+def test_scheduled_ent_coef_trains_as_the_same_constant_coefficient(extra: dict) -> None:
+    def trained(**kwargs: object) -> list[th.Tensor]:
+        model = CappedPPO("MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=2, seed=0), **{**ENT_KWARGS, **extra, **kwargs})
+        model.learn(48)
+        return parameters(model)
+
+    scheduled = trained(ent_coef=0.0, ent_coef_schedule={0: -0.5})
+    constant = trained(ent_coef=-0.5)
+    unscheduled = trained(ent_coef=0.0)
+    assert all(th.equal(a, b) for a, b in zip(scheduled, constant, strict=True))
+    assert not all(th.equal(a, b) for a, b in zip(scheduled, unscheduled, strict=True))
+
+
+def test_ent_coef_schedule_survives_save_and_load_and_resumes(tmp_path: object) -> None:
+    model = CappedPPO(
+        "MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=2, seed=0), **ENT_KWARGS, ent_coef_schedule=ENT_SCHEDULE
+    )
+    model.learn(32)
+    model.save(tmp_path / "m.zip")  # type: ignore[operator]
+    loaded = CappedPPO.load(tmp_path / "m.zip", env=make_vec_env("CappedBetting-v0", n_envs=2, seed=1))  # type: ignore[operator]
+    assert loaded.ent_coef_schedule == ENT_SCHEDULE and loaded.ent_coef == -0.5
+    updates = record_updates(loaded)
+    loaded.learn(32, reset_num_timesteps=False)
+    assert updates == ENT_UPDATES[2:]
+    # A fresh learn() after loading goes back to the constructor's coefficient before the first entry.
+    updates.clear()
+    loaded.learn(16)
+    assert updates == ENT_UPDATES[:1]
+    with pytest.raises(ValueError, match="ent_coef_schedule must be"):
+        CappedPPO.load(tmp_path / "m.zip", ent_coef_schedule={10: "high"})  # type: ignore[operator]
+
+
+@pytest.mark.parametrize(
+    "schedule",
+    [{}, [(0, 0.1)], {-1: 0.1}, {10: "0.1"}, {10: float("nan")}, {10: float("inf")}, {10: True}, {10.5: 0.1}, {10: None}],
+)
+def test_bad_ent_coef_schedule_is_refused_at_construction(schedule: object) -> None:
+    with pytest.raises(ValueError, match=r"ent_coef_schedule must be None or a non-empty mapping \{env steps"):
+        CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "ent_coef_schedule": schedule})

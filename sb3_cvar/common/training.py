@@ -32,6 +32,14 @@ One option changes how much is collected rather than how it is learned from:
   changes. Small rollouts early give many updates while the policy is far from good; large ones later give each
   update more episodes, so a smaller share of it is the outcomes' noise. Not in the paper.
 
+And one changes a PPO coefficient over training:
+
+- ``ent_coef_schedule`` (default ``None``: SB3's fixed ``ent_coef``): ``{env steps: ent_coef}``; each update that
+  starts at or after an entry's env steps (``num_timesteps``, the rollout just collected included) uses that entry's
+  entropy coefficient (the latest entry reached wins; before the first, the constructor's ``ent_coef``). A negative
+  coefficient penalises entropy: it sharpens a policy whose most likely actions are already the right ones, which
+  a small, noisy advantage signal does only slowly. ``train/ent_coef`` logs the value used. Not in the paper.
+
 The two remaining differences are SB3 arguments already: PyTorch's default initialisation is
 ``policy_kwargs=dict(ortho_init=False)``, a linear learning-rate decay is RL Zoo's ``learning_rate: lin_1e-3``.
 
@@ -60,10 +68,12 @@ __all__ = [
     "TRAINING_OPTION_DEFAULTS",
     "VALUE_LOSSES",
     "TrainingOptionsMixin",
+    "check_ent_coef_schedule",
     "check_n_steps_schedule",
     "check_training_options",
     "generalized_advantages",
     "scheduled_n_steps",
+    "scheduled_value",
 ]
 
 ADVANTAGE_NORMALIZATIONS = ("minibatch", "rollout", "none")
@@ -140,17 +150,53 @@ def check_n_steps_schedule(value: Any) -> dict[int, int] | None:
     :return: ``None``, or the schedule as ``int -> int`` sorted by env steps.
     :raises ValueError: Naming the parameter and its accepted values.
     """
+
+    def n_steps(entry: Any) -> int | None:
+        whole = _whole(entry)
+        return whole if whole is not None and whole >= 1 else None
+
+    return _check_step_schedule(value, "n_steps_schedule", "n_steps (int >= 1)", n_steps)
+
+
+def check_ent_coef_schedule(value: Any) -> dict[int, float] | None:
+    """
+    Validate ``ent_coef_schedule`` (see the module docstring).
+
+    :param value: ``None``, or a non-empty mapping from env steps (whole numbers ``>= 0``) to entropy coefficients
+        (finite floats; negative ones penalise entropy).
+    :return: ``None``, or the schedule as ``int -> float`` sorted by env steps.
+    :raises ValueError: Naming the parameter and its accepted values.
+    """
+
+    def coefficient(entry: Any) -> float | None:
+        if isinstance(entry, (bool, np.bool_)) or not isinstance(entry, (int, float, np.integer, np.floating)):
+            return None
+        return float(entry) if math.isfinite(entry) else None
+
+    return _check_step_schedule(value, "ent_coef_schedule", "ent_coef (finite float)", coefficient)
+
+
+def _check_step_schedule(value: Any, name: str, what: str, convert: Any) -> dict[int, Any] | None:
+    """
+    :param value: The schedule as given: ``None`` or a mapping from env steps to values.
+    :param name: The parameter's name, for the error.
+    :param what: The accepted values, for the error.
+    :param convert: Maps one value to its checked form, or to ``None`` if it is not accepted.
+    :return: ``None``, or the checked schedule sorted by env steps (string keys of whole numbers, as JSON gives
+        them back after ``save()``, are accepted).
+    """
     if value is None:
         return None
-    expected = "None or a non-empty mapping {env steps (int >= 0): n_steps (int >= 1)}"
+    expected = f"None or a non-empty mapping {{env steps (int >= 0): {what}}}"
     if not isinstance(value, Mapping) or not value:
-        raise ValueError(f"n_steps_schedule must be {expected}, got {value!r}")
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
     schedule = {}
-    for start, n_steps in value.items():
-        start_int, n_steps_int = _whole(start), _whole(n_steps)
-        if start_int is None or start_int < 0 or n_steps_int is None or n_steps_int < 1:
-            raise ValueError(f"n_steps_schedule must be {expected}, got the entry {start!r}: {n_steps!r}")
-        schedule[start_int] = n_steps_int
+    for start, entry in value.items():
+        start_int = int(start) if isinstance(start, str) and start.isdigit() else _whole(start)
+        checked = convert(entry)
+        if start_int is None or start_int < 0 or checked is None:
+            raise ValueError(f"{name} must be {expected}, got the entry {start!r}: {entry!r}")
+        schedule[start_int] = checked
     return dict(sorted(schedule.items()))
 
 
@@ -170,11 +216,21 @@ def scheduled_n_steps(schedule: dict[int, int] | None, initial: int, num_timeste
     :param num_timesteps: Env steps taken before the rollout.
     :return: The rollout's ``n_steps``: the latest entry at or before ``num_timesteps``.
     """
-    n_steps = initial
-    for start, value in (schedule or {}).items():
+    return scheduled_value(schedule, initial, num_timesteps)
+
+
+def scheduled_value(schedule: Mapping[int, Any] | None, initial: Any, num_timesteps: int) -> Any:
+    """
+    :param schedule: A checked step schedule (sorted by env steps), or ``None``.
+    :param initial: The value before the schedule's first entry.
+    :param num_timesteps: Env steps taken so far.
+    :return: The latest entry's value at or before ``num_timesteps``, else ``initial``.
+    """
+    value = initial
+    for start, entry in (schedule or {}).items():
         if num_timesteps >= start:
-            n_steps = value
-    return n_steps
+            value = entry
+    return value
 
 
 def generalized_advantages(
@@ -260,14 +316,19 @@ class TrainingOptionsMixin:
         value_loss: str = "mse",
         minibatch_sampling: str = "permutation",
         n_steps_schedule: dict[int, int] | None = None,
+        ent_coef_schedule: dict[int, float] | None = None,
         **kwargs: Any,
     ) -> None:
         options = check_training_options(
             reward_scale, advantage_normalization, advantage_std_floor, recompute_advantages, value_loss, minibatch_sampling
         )
         schedule = check_n_steps_schedule(n_steps_schedule)
+        ent_schedule = check_ent_coef_schedule(ent_coef_schedule)
         super().__init__(*args, **kwargs)
         self.n_steps_schedule = schedule
+        self.ent_coef_schedule = ent_schedule
+        # The constructor's ent_coef, for updates before the schedule's first entry (the schedule sets self.ent_coef).
+        self._initial_ent_coef: float = self.ent_coef
         # The constructor's n_steps: the schedule changes self.n_steps, and a new learn() starts from this again.
         self._initial_n_steps: int = self.n_steps
         n_envs = getattr(self, "n_envs", None)
@@ -284,10 +345,10 @@ class TrainingOptionsMixin:
     def _setup_model(self) -> None:
         # SB3's save() stores attributes as JSON, whose object keys are strings, so load() brings the schedule back
         # as {"500000": 2000}; it (or a schedule given to load() as a keyword) is checked and restored here.
-        schedule = getattr(self, "n_steps_schedule", None)
-        if isinstance(schedule, Mapping):
-            restored = {int(key) if isinstance(key, str) and key.isdigit() else key: n for key, n in schedule.items()}
-            self.n_steps_schedule = check_n_steps_schedule(restored)
+        self.n_steps_schedule = check_n_steps_schedule(getattr(self, "n_steps_schedule", None))
+        self.ent_coef_schedule = check_ent_coef_schedule(getattr(self, "ent_coef_schedule", None))
+        if not hasattr(self, "_initial_ent_coef"):  # loading a model saved before the option existed
+            self._initial_ent_coef = self.ent_coef
         super()._setup_model()  # type: ignore[misc]
 
     def collect_rollouts(
@@ -318,6 +379,10 @@ class TrainingOptionsMixin:
 
     def train(self) -> None:
         """The PPO update: SB3's own with default options, else the one below with the options applied."""
+        ent_schedule = getattr(self, "ent_coef_schedule", None)  # models saved before the option existed have none
+        if ent_schedule is not None:
+            self.ent_coef = float(scheduled_value(ent_schedule, self._initial_ent_coef, self.num_timesteps))
+            self.logger.record("train/ent_coef", self.ent_coef)
         if self._uses_sb3_train():
             super().train()  # type: ignore[misc]
             return
