@@ -286,6 +286,8 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # 20,000-step batches (~63 tail episodes each) the excursions remain, e.g. seed 1's −19, −39, −36, −33 in a row.
     # They are moves of the policy, not sampling noise in the metric. KL early stopping at 0.01 instead of 0.02 halves
     # how far one update may move it.
+    # Screened in the ninth session: reference seed 0 ended on the guard route (−50.6; the shipped row's seed 0: −8.20),
+    # so it cannot pass (3/3 ≥ −20) and seeds 1-2 were not run.
     "rfk_ic_0_down_0.5_kl_0.01": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, target_kl 0.01",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "target_kl:0.01"),
