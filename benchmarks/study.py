@@ -82,7 +82,7 @@ Examples::
     python -m benchmarks.study --table-only        # rewrite results/study.{csv,md} from the runs on disk
 
 ``--update-results`` writes ``benchmarks/results/study.csv`` (one row per run), ``study_curves.csv`` (per-update
-batch CVaR) and ``study.md``; without it the table is only printed.
+batch CVaR) and ``study.md``, after every finished run when several are run; without it the table is only printed.
 """
 
 from __future__ import annotations
@@ -807,20 +807,38 @@ def main(argv: Sequence[str] | None = None) -> int:
                 failures += record.get("returncode") not in (0, None)
                 print(f"{arm} {run.env} {run.variant} seed {run.seed}: rc={record.get('returncode')} "
                       f"in {record.get('wall_time_s', 0):.0f}s", flush=True)  # fmt: skip
-    summary, curves, collapse_rows = committed_tables(RESULTS_DIR, *study_tables(), collapses())
-    if summary.empty:
+                if args.update_results and len(futures) > 1:
+                    # After every finished run, so that a machine stopped mid-study loses only the runs in progress.
+                    write_tables(RESULTS_DIR, write=True)
+    text = write_tables(RESULTS_DIR, write=args.update_results)
+    if text is None:
         print("no finished study runs yet")
         return 1 if failures else 0
+    print(text)
+    return 1 if failures else 0
+
+
+def write_tables(results_dir: Path, write: bool) -> str | None:
+    """
+    The study's tables: the runs on disk merged with the committed rows (:func:`committed_tables`).
+
+    :param results_dir: The folder of ``study.csv``, ``study_curves.csv``, ``study_collapses.csv`` and ``study.md``
+        (``benchmarks/results/``).
+    :param write: Whether to write the merged tables there (else they are only returned).
+    :return: The Markdown, or ``None`` when there is no finished study run at all.
+    """
+    summary, curves, collapse_rows = committed_tables(results_dir, *study_tables(), collapses())
+    if summary.empty:
+        return None
     collapse_lines = collapse_markdown(collapse_rows) if not collapse_rows.empty else committed_collapse_section()
     text = "\n".join(markdown(summary) + collapse_lines) + "\n"
-    print(text)
-    if args.update_results:
-        summary.sort_values(["env", "variant", "algo", "arm", "seed"]).to_csv(RESULTS_DIR / "study.csv", index=False)
-        curves.to_csv(RESULTS_DIR / "study_curves.csv", index=False, float_format="%.6g")
+    if write:
+        summary.sort_values(["env", "variant", "algo", "arm", "seed"]).to_csv(results_dir / "study.csv", index=False)
+        curves.to_csv(results_dir / "study_curves.csv", index=False, float_format="%.6g")
         if not collapse_rows.empty:
-            collapse_rows.to_csv(RESULTS_DIR / "study_collapses.csv", index=False, float_format="%.6g")
-        (RESULTS_DIR / "study.md").write_text(text)
-    return 1 if failures else 0
+            collapse_rows.to_csv(results_dir / "study_collapses.csv", index=False, float_format="%.6g")
+        (results_dir / "study.md").write_text(text)
+    return text
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pandas as pd
+import pytest
 import yaml
 from rl_zoo3.utils import StoreDict
 from stable_baselines3 import PPO
@@ -147,3 +148,50 @@ def test_betting_seeds_at_p_0_8_count_against_the_p_0_8_target() -> None:
     counts = [line.split(" | ")[2] for line in lines if line.startswith("| eta_1 |")]
     assert counts == ["1/2", "1/2"]
     assert any("≥ 3.75 at p = 0.8" in line for line in lines) and any("≥ 20.5 at p = 0.88" in line for line in lines)
+
+
+def test_study_writes_its_tables_after_every_finished_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A machine stopped mid-study must lose only the runs in progress: with --update-results the committed tables are
+    # rewritten after each finished run, not once at the end.
+    import benchmarks.study as study
+
+    pd.DataFrame([_study_row("x", 0, 1.0)]).to_csv(tmp_path / "study.csv", index=False)
+    finished: list[pd.DataFrame] = []
+    written: list[list[float]] = []
+
+    def fake_run_one(run: object, *args: object) -> dict:
+        finished.append(pd.DataFrame([_study_row("z", len(finished), 10.0 + len(finished))]))
+        return {"returncode": 0, "wall_time_s": 1.0}
+
+    def on_disk() -> tuple[pd.DataFrame, pd.DataFrame]:
+        summary = pd.concat(finished) if finished else pd.DataFrame(columns=STUDY_COLUMNS)
+        curve = {"env": "E", "algo": "a", "variant": "default", "update": 0, "batch_cvar": 1.0, "arm": "z"}
+        return summary, pd.DataFrame([{**curve, "seed": seed} for seed in range(len(finished))] or [curve | {"seed": 9}])
+
+    real_write = study.write_tables
+
+    def recording_write(results_dir: Path, write: bool) -> str | None:
+        text = real_write(results_dir, write)
+        written.append(sorted(pd.read_csv(results_dir / "study.csv")["last10_batch_cvar"]))
+        return text
+
+    monkeypatch.setattr(study, "RESULTS_DIR", tmp_path)
+    monkeypatch.setattr(study, "run_one", fake_run_one)
+    monkeypatch.setattr(study, "is_done", lambda *args: False)
+    monkeypatch.setattr(study, "study_tables", on_disk)
+    monkeypatch.setattr(study, "collapses", lambda *args: pd.DataFrame())
+    monkeypatch.setattr(study, "write_tables", recording_write)
+    argv = ["--envs", "CappedBetting-v0", "--arms", "eta_1", "--seeds", "0", "1", "--workers", "1", "--update-results"]
+    assert study.main(argv) == 0
+    # After each of the two runs (the first write may already see both: the worker does not wait for it) and at the
+    # end; the committed row is kept throughout.
+    assert len(written) == 3 and written[0] in ([1.0, 10.0], [1.0, 10.0, 11.0])
+    assert written[1:] == [[1.0, 10.0, 11.0]] * 2
+    assert (tmp_path / "study.md").read_text().startswith("#")
+    # Without --update-results nothing is written.
+    (tmp_path / "study.csv").unlink()
+    pd.DataFrame([_study_row("x", 0, 1.0)]).to_csv(tmp_path / "study.csv", index=False)
+    written.clear()
+    finished.clear()
+    assert study.main(argv[:-1]) == 0
+    assert written == [[1.0]]
