@@ -82,7 +82,7 @@ Examples::
     python -m benchmarks.study --table-only        # rewrite results/study.{csv,md} from the runs on disk
 
 ``--update-results`` writes ``benchmarks/results/study.csv`` (one row per run), ``study_curves.csv`` (per-update
-batch CVaR) and ``study.md``, after every finished run when several are run; without it the table is only printed.
+batch CVaR) and ``study.md``, after every finished run; without it the table is only printed.
 """
 
 from __future__ import annotations
@@ -802,14 +802,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"study: {len(todo)} runs to do", flush=True)
         with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
             futures = {pool.submit(run_one, run, STUDY_DIR / arm, None, arm_params(arm)): (arm, run) for arm, run in todo}
-            for future in as_completed(futures):
+            for finished, future in enumerate(as_completed(futures), 1):
                 arm, run = futures[future]
                 record = future.result()
                 failures += record.get("returncode") not in (0, None)
                 print(f"{arm} {run.env} {run.variant} seed {run.seed}: rc={record.get('returncode')} "
                       f"in {record.get('wall_time_s', 0):.0f}s", flush=True)  # fmt: skip
-                if args.update_results and len(futures) > 1:
-                    # After every finished run, so that a machine stopped mid-study loses only the runs in progress.
+                if args.update_results and finished < len(futures):
+                    # After every finished run (the last one's are written below), so that a machine stopped
+                    # mid-study loses only the runs in progress.
                     write_tables(RESULTS_DIR, write=True)
     text = write_tables(RESULTS_DIR, write=args.update_results)
     if text is None:

@@ -183,10 +183,10 @@ def test_study_writes_its_tables_after_every_finished_run(tmp_path: Path, monkey
     monkeypatch.setattr(study, "write_tables", recording_write)
     argv = ["--envs", "CappedBetting-v0", "--arms", "eta_1", "--seeds", "0", "1", "--workers", "1", "--update-results"]
     assert study.main(argv) == 0
-    # After each of the two runs (the first write may already see both: the worker does not wait for it) and at the
-    # end; the committed row is kept throughout.
-    assert len(written) == 3 and written[0] in ([1.0, 10.0], [1.0, 10.0, 11.0])
-    assert written[1:] == [[1.0, 10.0, 11.0]] * 2
+    # After the first run (which may already see both: the worker does not wait for it), then once at the end, which
+    # covers the last run; the committed row is kept throughout.
+    assert len(written) == 2 and written[0] in ([1.0, 10.0], [1.0, 10.0, 11.0])
+    assert written[1] == [1.0, 10.0, 11.0]
     assert (tmp_path / "study.md").read_text().startswith("#")
     # Without --update-results nothing is written.
     (tmp_path / "study.csv").unlink()

@@ -145,8 +145,9 @@ def check_n_steps_schedule(value: Any) -> dict[int, int] | None:
     """
     Validate ``n_steps_schedule`` (see the module docstring).
 
-    :param value: ``None``, or a non-empty mapping from env steps (whole numbers ``>= 0``) to ``n_steps`` (whole
-        numbers ``>= 1``); whole floats such as YAML's ``5e5`` are accepted.
+    :param value: ``None``, or a non-empty mapping from env steps (whole numbers ``>= 0``, or their decimal strings
+        as JSON gives them back after ``save()``) to ``n_steps`` (whole numbers ``>= 1``); whole floats such as YAML's
+        ``5e5`` are accepted.
     :return: ``None``, or the schedule as ``int -> int`` sorted by env steps.
     :raises ValueError: Naming the parameter and its accepted values.
     """
@@ -162,18 +163,14 @@ def check_ent_coef_schedule(value: Any) -> dict[int, float] | None:
     """
     Validate ``ent_coef_schedule`` (see the module docstring).
 
-    :param value: ``None``, or a non-empty mapping from env steps (whole numbers ``>= 0``) to entropy coefficients
-        (finite floats; negative ones penalise entropy).
+    :param value: ``None``, or a non-empty mapping from env steps (whole numbers ``>= 0``, or their decimal strings
+        as JSON gives them back after ``save()``) to entropy coefficients (finite numbers; negative ones penalise
+        entropy).
     :return: ``None``, or the schedule as ``int -> float`` sorted by env steps.
     :raises ValueError: Naming the parameter and its accepted values.
     """
 
-    def coefficient(entry: Any) -> float | None:
-        if isinstance(entry, (bool, np.bool_)) or not isinstance(entry, (int, float, np.integer, np.floating)):
-            return None
-        return float(entry) if math.isfinite(entry) else None
-
-    return _check_step_schedule(value, "ent_coef_schedule", "ent_coef (finite float)", coefficient)
+    return _check_step_schedule(value, "ent_coef_schedule", "ent_coef (finite float)", _finite)
 
 
 def _check_step_schedule(value: Any, name: str, what: str, convert: Any) -> dict[int, Any] | None:
@@ -200,13 +197,17 @@ def _check_step_schedule(value: Any, name: str, what: str, convert: Any) -> dict
     return dict(sorted(schedule.items()))
 
 
-def _whole(value: Any) -> int | None:
-    """:return: ``value`` as an int if it is a whole number (not a bool), else ``None``."""
+def _finite(value: Any) -> float | None:
+    """:return: ``value`` as a float if it is a finite number (not a bool), else ``None``."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         return None
-    if not math.isfinite(value) or value != int(value):
-        return None
-    return int(value)
+    return float(value) if math.isfinite(value) else None
+
+
+def _whole(value: Any) -> int | None:
+    """:return: ``value`` as an int if it is a whole number (not a bool), else ``None``."""
+    number = _finite(value)
+    return int(number) if number is not None and number == int(number) else None
 
 
 def scheduled_n_steps(schedule: dict[int, int] | None, initial: int, num_timesteps: int) -> int:
