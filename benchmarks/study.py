@@ -75,6 +75,14 @@ probabilities (19.63 at p = 0.88, 4.72 at p = 0.8). The two ``_sharpen`` arms di
 the better one at the screen goes on. The continuous maze's ``rfk_ic_0_down_0.5_kl_0.01`` keeps the second
 addendum's rule.
 
+Tenth session (written before its runs). The ninth session's betting rule stands for
+``eta_1_lin_lr_ep_10_20k_sharpen_0.03``'s remaining seeds (3-4 at p = 0.88, 1-4 at p = 0.8). Continuous maze:
+``rfk_ic_0_down_0.5_sharpen_0.02`` (the shipped row plus an entropy penalty of 0.02 from 700k) is screened on the
+reference guard's seeds 0-2 by the sixth session's rule (mean above −7.94 with 3/3 ≥ −20) and, at the same time, on
+the paper guard's seeds 2 and 4, the shipped row's two seeds that leave the guard route late (after ~750k and
+~930k), which a penalty on exploration could keep on it: both must end ≥ −20. If it passes, the remaining seeds
+(reference 3-5, paper 0, 1, 3) decide by the fifth session's rule.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -291,6 +299,15 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_0_down_0.5_kl_0.01": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, target_kl 0.01",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "target_kl:0.01"),
+    ),
+    # Added in the tenth session from the betting game's eta_1_lin_lr_ep_10_20k_sharpen_0.03 (an entropy penalty from
+    # 400k: 3-seed exact CVaR 21.36 against 20.33, the greedy gap down from ~2 to ~0.5): the reference guard's low
+    # windows are single updates with one or two guard hits among the ~31 tail episodes, i.e. the stochastic policy's
+    # own excursions. A penalty late (from 700k, after the paper guard's late seeds mostly leave the guard route)
+    # sharpens the route already found.
+    "rfk_ic_0_down_0.5_sharpen_0.02": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 from 700k",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "ent_coef_schedule:{700000:-0.02}"),
     ),
     # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
