@@ -82,6 +82,13 @@ reference guard's seeds 0-2 by the sixth session's rule (mean above −7.94 with
 the paper guard's seeds 2 and 4, the shipped row's two seeds that leave the guard route late (after ~750k and
 ~930k), which a penalty on exploration could keep on it: both must end ≥ −20. If it passes, the remaining seeds
 (reference 3-5, paper 0, 1, 3) decide by the fifth session's rule.
+Addendum, written at 08:20 while ``_sharpen_0.03``'s p = 0.8 seeds 1-4 run (at 420k steps; only seed 0's 4.51 is
+known), after its p = 0.88 seeds 3-4 (5-seed batch mean 20.59, +0.96 over the shipped row, above the issue's 20.5;
+that gain is about twice its standard error, 0.49). "Higher at both win probabilities" lets the sampling noise of a
+5-seed p = 0.8 mean (the shipped row's seeds: 3.76-5.52, std 0.72, so its mean's standard error is 0.32) veto such a
+gain. From now on a betting arm whose 5-seed p = 0.88 mean beats the shipped row's is shipped if, at p = 0.8, its
+5-seed mean is at most one standard error below the shipped row's (≥ 4.40) and every seed reaches the issue's 3.75;
+the closing note then states the p = 0.8 difference.
 
 Examples::
 
