@@ -48,7 +48,9 @@ def speed_lines(summary: pd.DataFrame) -> list[str]:
         f"code is not run here). Ours, the shipped row ({steps} steps per update, batch {row['batch_size']}, 256-256 ReLU;",
         f"{epochs_text}), {row['n_envs']} env copies, one process and one thread per run: env steps per CPU second of the",
         "whole run (start-up, rollouts and updates). Final CVaR: the mean of the last 10 updates' batch CVaR, per seed;",
-        "the paper code's values are single unseeded runs after 1M steps.",
+        "the paper code's values are single unseeded runs after 1M steps. The ratio is against that one measurement, so",
+        "it holds only for runs made on a machine as fast as the one that made it; the machines that ran these rows",
+        "have differed by up to 4x between sessions (same-machine ratios against SB3 PPO: `results/throughput.md`).",
         "",
     ]
     betting = summary[(summary["env"] == "CappedBetting-v0") & (summary["algo"] == "capped_ppo")]

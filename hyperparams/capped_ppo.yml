@@ -9,7 +9,9 @@ default:
 CappedBetting-v0:
   n_timesteps: !!float 1e6
   n_envs: 10
-  n_steps: 500            # 10 * 500 = 5000 env steps per update
+  # The paper's 500 (5,000 env steps per update), here 2,000: 20,000 per update (study arm eta_1_lin_lr_ep_10_20k)
+  # average more tail episodes into each batch CVaR and cap step, with the entropy penalty below.
+  n_steps: 2000           # 10 * 2000 = 20000 env steps per update
   batch_size: 50
   # The paper's 5 epochs, doubled (study arm eta_1_lin_lr_ep_10): over 5 seeds 4.72 at p = 0.8 against 3.66 with 5,
   # and 19.63 at p = 0.88 against 19.24 (benchmarks/results/study.md); an update costs about twice as much.
@@ -22,6 +24,11 @@ CappedBetting-v0:
   learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
+  # From 400k steps (after the cap's climb) an entropy penalty of 0.03 sharpens the policy: without it the final
+  # policies' greedy versions were 1.3-2.1 above them in exact CVaR (study arm eta_1_lin_lr_ep_10_20k_sharpen_0.03;
+  # benchmarks/results/study.md, betting_gap.md). Over 5 seeds 20.59 at p = 0.88 against 19.63 before, and 4.54 at
+  # p = 0.8 against 4.72 (within one standard error, 0.32: the tenth session's rule in benchmarks/study.py).
+  ent_coef_schedule: {400000: -0.03}
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2

@@ -38,12 +38,15 @@ def test_capped_ppo_trains_with_shipped_hyperparameters_and_params_override(capp
     assert config["learning_rate"] == row["learning_rate"] == "lin_1e-3"  # the study's decay (the paper's is constant)
     assert config["cap_eta"] == row["cap_eta"] == 1.0  # the study's η (the paper's is 0.2)
     assert config["max_grad_norm"] == 1.0 and config["ent_coef"] == 1e-5
+    # The study's entropy penalty from 400k (a YAML mapping, so integer keys), through config.yml to the model.
+    assert config["ent_coef_schedule"] == row["ent_coef_schedule"] == {400_000: -0.03}
     # ... and -params overrides as usual.
     assert config["min_cap"] == -16
     from sb3_cvar import CappedPPO
 
     model = CappedPPO.load(capped_run / "CappedBetting-v0.zip", device="cpu")
     assert model.min_cap == -16.0 and model.cap >= -16.0
+    assert model.ent_coef_schedule == {400_000: -0.03}
     # The zoo turned "lin_1e-3" into a linear schedule from 1e-3 to 0.
     assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.25) == pytest.approx(2.5e-4)
     assert len(list(capped_run.glob("*.monitor.csv"))) == 2
