@@ -474,7 +474,8 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # right argmax only slowly. An entropy penalty (a negative entropy coefficient, new training option
     # ent_coef_schedule) from 400k, after the cap's climb: 0.01 is about the signal's size per sample, 0.03 three
     # times it. Screened in the ninth session: exact 21.23, 20.67 (0.01) and 21.53, 21.01 (0.03), both above the bar
-    # of 20.41; 0.03 goes on to seeds 2-4 and p = 0.8.
+    # of 20.41; 0.03 goes on to seeds 2-4 and p = 0.8. Confirmed in the tenth session (5-seed batch means 20.59 at
+    # p = 0.88, 4.54 at p = 0.8) and shipped in the betting row by that session's addendum.
     "eta_1_lin_lr_ep_10_20k_sharpen_0.01": (
         "cap step η 1, linear lr decay, 10 epochs, 20,000 steps per update, entropy coefficient -0.01 from 400k",
         (*_BET_EP10, "n_steps:2000", "ent_coef_schedule:{400000:-0.01}"),
