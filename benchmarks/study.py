@@ -311,7 +311,8 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # 400k: 3-seed exact CVaR 21.36 against 20.33, the greedy gap down from ~2 to ~0.5): the reference guard's low
     # windows are single updates with one or two guard hits among the ~31 tail episodes, i.e. the stochastic policy's
     # own excursions. A penalty late (from 700k, after the paper guard's late seeds mostly leave the guard route)
-    # sharpens the route already found.
+    # sharpens the route already found. Tenth session, reference seeds 0-1: −7.53, −5.58 (shipped row: −8.20, −9.50);
+    # reference seed 2 and paper seeds 2 and 4 not run yet.
     "rfk_ic_0_down_0.5_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 from 700k",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "ent_coef_schedule:{700000:-0.02}"),
