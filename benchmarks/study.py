@@ -90,6 +90,13 @@ gain. From now on a betting arm whose 5-seed p = 0.88 mean beats the shipped row
 5-seed mean is at most one standard error below the shipped row's (≥ 4.40) and every seed reaches the issue's 3.75;
 the closing note then states the p = 0.8 difference.
 
+Eleventh session (written before its runs). ``rfk_ic_0_down_0.5_sharpen_0.02`` keeps the tenth session's rule. To fit
+the session's compute, its remaining seeds (reference 3-5, paper 0, 1, 3) start while the screen (reference seed 2,
+paper seeds 2 and 4) still runs; the screen still decides: if it fails, those runs are reported and not counted
+toward shipping. If it passes, the arm is shipped in ``maskable_capped_ppo.yml``'s CappedGuardedMaze-v0 row by the
+fifth session's rule against that row: all 6 reference seeds ≥ −20 with a mean above its −7.48, and all 5 paper
+seeds ≥ −20 with a mean above masked CVaR-PPO's −13.86.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
