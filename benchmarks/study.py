@@ -96,6 +96,9 @@ paper seeds 2 and 4) still runs; the screen still decides: if it fails, those ru
 toward shipping. If it passes, the arm is shipped in ``maskable_capped_ppo.yml``'s CappedGuardedMaze-v0 row by the
 fifth session's rule against that row: all 6 reference seeds ≥ −20 with a mean above its −7.48, and all 5 paper
 seeds ≥ −20 with a mean above masked CVaR-PPO's −13.86.
+CVaR-PPO's betting row takes ``lin_lr_ep_10_20k_sharpen_0.03`` (Return Capping's new rollout length and entropy
+penalty there) by the sixth session's rule for baselines: if its mean over 3 seeds at p = 0.8 is higher than the
+committed row's −0.08 (0.28, −2.23, 1.71).
 
 Examples::
 
@@ -510,6 +513,13 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # Added in the sixth session for the baselines: Return Capping's betting row trains with 10 epochs and linear lr
     # decay (eta_1_lin_lr_ep_10), CVaR-PPO's with the paper's 5 epochs and constant rate; the same two settings for it.
     "lin_lr_ep_10": ("linear lr decay, 10 epochs", ("learning_rate:'lin_1e-3'", "n_epochs:10")),
+    # Added in the eleventh session for the baselines: Return Capping's betting row now also collects 20,000 steps per
+    # update and sharpens its policy with an entropy penalty from 400k (eta_1_lin_lr_ep_10_20k_sharpen_0.03); the same
+    # two settings for CVaR-PPO, whose row already has lin_lr_ep_10's.
+    "lin_lr_ep_10_20k_sharpen_0.03": (
+        "linear lr decay, 10 epochs, 20,000 steps per update, entropy coefficient -0.03 from 400k",
+        ("learning_rate:'lin_1e-3'", "n_epochs:10", "n_steps:2000", "ent_coef_schedule:{400000:-0.03}"),
+    ),
     # Added in the sixth session for the continuous maze: the reference guard's low windows are updates where a few
     # tail episodes wander (the policy is still random there), and on the betting game twice the epochs per batch gave
     # sharper final policies; target_kl 0.02 still bounds each update.
