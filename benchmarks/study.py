@@ -99,6 +99,10 @@ seeds ≥ −20 with a mean above masked CVaR-PPO's −13.86.
 CVaR-PPO's betting row takes ``lin_lr_ep_10_20k_sharpen_0.03`` (Return Capping's new rollout length and entropy
 penalty there) by the sixth session's rule for baselines: if its mean over 3 seeds at p = 0.8 is higher than the
 committed row's −0.08 (0.28, −2.23, 1.71).
+Addendum, written before its runs: ``rfk_ic_-20_down_0.5_sharpen_0.02`` is screened on the paper guard's seeds 2 and
+4 (both ≥ −20; they are the seeds an entropy penalty from 700k can lock on the guard route) and the reference
+guard's seeds 0-2 (the sixth session's rule: mean above −7.94 with 3/3 ≥ −20). If it passes, the remaining seeds
+(reference 3-5, paper 0, 1, 3) decide by the fifth session's rule, as for ``rfk_ic_0_down_0.5_sharpen_0.02``.
 
 Examples::
 
@@ -326,6 +330,17 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_0_down_0.5_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 from 700k",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "ent_coef_schedule:{700000:-0.02}"),
+    ),
+    # Added in the eleventh session after rfk_ic_0_down_0.5_sharpen_0.02 (reference guard 6/6, mean −6.26; paper seed 4
+    # locked on the guard route: the penalty starts at 700k while it is still there). The paper guard's late leavers
+    # are the initial cap's: with the cap at the minimum (rfk_eta_1) its 5 seeds all end off the guard route, from 0
+    # (rfk_ic_0_down_0.5) two stay on it until 750k and 930k. A cap of 0 is above most of a random policy's returns,
+    # so the first updates are close to risk-neutral and favour the short route (+11 when the guard is absent). A
+    # cap of −20 is below every goal-reaching return (both routes look the same, capped) and still above the
+    # reference guard's −32 plateau (wandering for 161 steps), which the initial cap is there to break.
+    "rfk_ic_-20_down_0.5_sharpen_0.02": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap −20, entropy penalty 0.02 from 700k",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:-20.0", "ent_coef_schedule:{700000:-0.02}"),
     ),
     # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
