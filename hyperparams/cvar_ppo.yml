@@ -9,7 +9,10 @@ default:
 CappedBetting-v0:
   n_timesteps: !!float 1e6
   n_envs: 10
-  n_steps: 500            # 10 * 500 = 5000 env steps per update
+  # The paper's 500 (5,000 env steps per update), here 2,000, with the entropy penalty below: Return Capping's betting
+  # row trains so (study arm eta_1_lin_lr_ep_10_20k_sharpen_0.03), and the same two settings raised CVaR-PPO's mean
+  # over 3 seeds at p = 0.8 to 1.08 from -0.08 (study arm lin_lr_ep_10_20k_sharpen_0.03, benchmarks/results/study.md).
+  n_steps: 2000           # 10 * 2000 = 20000 env steps per update
   batch_size: 50
   # The paper's 5 epochs and constant 1e-3, here 10 epochs and a linear decay to 0: Return Capping's betting row trains
   # so (study arm eta_1_lin_lr_ep_10), and the same settings raised CVaR-PPO's mean over 3 seeds at p = 0.8 (study
@@ -21,6 +24,8 @@ CappedBetting-v0:
   learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
+  # An entropy penalty of 0.03 from 400k steps, as in Return Capping's row (see n_steps above).
+  ent_coef_schedule: {400000: -0.03}
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2

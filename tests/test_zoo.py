@@ -67,6 +67,9 @@ def test_cvar_ppo_trains_with_shipped_hyperparameters(tmp_path: Path) -> None:
     # Return Capping's betting training (the study's arm lin_lr_ep_10; the paper's is 5 epochs at a constant 1e-3).
     assert config["learning_rate"] == row["learning_rate"] == "lin_1e-3"
     assert row["n_epochs"] == 10  # (this test's -params train 1 epoch)
+    # ... and its 20,000-step rollouts with the entropy penalty from 400k (study arm lin_lr_ep_10_20k_sharpen_0.03).
+    assert row["n_steps"] == 2000
+    assert config["ent_coef_schedule"] == row["ent_coef_schedule"] == {400_000: -0.03}
     assert "min_cap" not in config
 
 
