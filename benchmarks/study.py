@@ -103,6 +103,10 @@ Addendum, written before its runs: ``rfk_ic_-20_down_0.5_sharpen_0.02`` is scree
 4 (both ≥ −20; they are the seeds an entropy penalty from 700k can lock on the guard route) and the reference
 guard's seeds 0-2 (the sixth session's rule: mean above −7.94 with 3/3 ≥ −20). If it passes, the remaining seeds
 (reference 3-5, paper 0, 1, 3) decide by the fifth session's rule, as for ``rfk_ic_0_down_0.5_sharpen_0.02``.
+Second addendum, written at 11:55 before its runs, when ``rfk_ic_-20_down_0.5_sharpen_0.02``'s paper seed 4 was at 670k
+on the guard route with 0.04 nats (its screen fails unless it leaves; its reference runs are cancelled):
+``rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02`` has the same screen (paper seeds 2 and 4 ≥ −20 first, then
+reference seeds 0-2 by the sixth session's rule, then the fifth session's rule).
 
 Examples::
 
@@ -341,6 +345,14 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_-20_down_0.5_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap −20, entropy penalty 0.02 from 700k",
         (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:-20.0", "ent_coef_schedule:{700000:-0.02}"),
+    ),
+    # Added in the eleventh session after rfk_ic_-20_down_0.5_sharpen_0.02's paper seed 4 (on the guard route at 670k
+    # with 0.04 nats before its penalty started; seed 2 left at 150k). Under the shipped row that seed still holds
+    # 0.54 nats at 700k and leaves the guard route only at ~930k: it leaves by exploring. An entropy bonus of 0.01
+    # until 700k (explore, the guard-avoiding route included), then the penalty of 0.02 (sharpen what was found).
+    "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy bonus 0.01 until 700k, then penalty 0.02",
+        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "ent_coef_schedule:{0:0.01,700000:-0.02}"),
     ),
     # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
