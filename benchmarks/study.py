@@ -103,7 +103,7 @@ Addendum, written before its runs: ``rfk_ic_-20_down_0.5_sharpen_0.02`` is scree
 4 (both ≥ −20; they are the seeds an entropy penalty from 700k can lock on the guard route) and the reference
 guard's seeds 0-2 (the sixth session's rule: mean above −7.94 with 3/3 ≥ −20). If it passes, the remaining seeds
 (reference 3-5, paper 0, 1, 3) decide by the fifth session's rule, as for ``rfk_ic_0_down_0.5_sharpen_0.02``.
-Second addendum, written at 11:55 before its runs, when ``rfk_ic_-20_down_0.5_sharpen_0.02``'s paper seed 4 was at 670k
+Second addendum, written at 11:50 before its runs, when ``rfk_ic_-20_down_0.5_sharpen_0.02``'s paper seed 4 was at 670k
 on the guard route with 0.04 nats (its screen fails unless it leaves; its reference runs are cancelled):
 ``rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02`` has the same screen (paper seeds 2 and 4 ≥ −20 first, then
 reference seeds 0-2 by the sixth session's rule, then the fifth session's rule).
