@@ -351,7 +351,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # 0.54 nats at 700k and leaves the guard route only at ~930k: it leaves by exploring. An entropy bonus of 0.01
     # until 700k (explore, the guard-avoiding route included), then the penalty of 0.02 (sharpen what was found).
     # Eleventh session: paper seeds 2, 4 −5.98, −6.67 (they leave the guard route at ~400k, ~330k); reference seeds
-    # 0-2 −6.43, −5.85, −6.13 (seed 0 wanders on the −32 plateau from 450k to 700k, until the penalty starts): the
+    # 0-2 −6.43, −5.85, −6.14 (seed 0 wanders on the −32 plateau from 450k to 700k, until the penalty starts): the
     # screen passes.
     "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy bonus 0.01 until 700k, then penalty 0.02",
