@@ -170,6 +170,9 @@ _ORTHO_ON = f'policy_kwargs:"dict({_NET}, optimizer_kwargs=dict(fused=True))"'
 _ORTHO_OFF = f'policy_kwargs:"dict({_NET}, ortho_init=False, optimizer_kwargs=dict(fused=True))"'
 #: The reference-code training with the advantages' std floored at 1 and KL early stopping (``reference_floor_kl``).
 _RFK = (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02")
+#: The shipped continuous-maze row's settings on top of SB3's training (arm ``rfk_ic_0_down_0.5``); its variations add
+#: to them.
+_MAZE_ROW = (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0")
 
 #: The shipped betting row's training settings (linear lr decay, 10 epochs), for arms that change its cap step.
 _BET_TRAINING = ("learning_rate:'lin_1e-3'", "n_epochs:10")
@@ -304,7 +307,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # route's usual return, so it breaks the plateau without the pull toward the mean.
     "rfk_ic_0_down_0.5": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0"),
+        _MAZE_ROW,
     ),
     # Added in the eighth session: the reference guard's low 10-update windows hold single updates at −10 to −27 (one
     # or two guard hits among the ~31 tail episodes of a 10,000-step batch) and runs of 2-3 such updates, where the
@@ -313,7 +316,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # keeps 10,000 steps per update; from 500k, 20,000 (n_steps_schedule).
     "rfk_ic_0_down_0.5_20k_late": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, 20,000 steps per update from 500k",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "n_steps_schedule:{500000:2000}"),
+        (*_MAZE_ROW, "n_steps_schedule:{500000:2000}"),
     ),
     # Added in the eighth session after rfk_ic_0_down_0.5_20k_late's reference seeds 0-1 (−7.82, −17.90; stopped): with
     # 20,000-step batches (~63 tail episodes each) the excursions remain, e.g. seed 1's −19, −39, −36, −33 in a row.
@@ -323,17 +326,17 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # so it cannot pass (3/3 ≥ −20) and seeds 1-2 were not run.
     "rfk_ic_0_down_0.5_kl_0.01": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, target_kl 0.01",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "target_kl:0.01"),
+        (*_MAZE_ROW, "target_kl:0.01"),
     ),
     # Added in the tenth session from the betting game's eta_1_lin_lr_ep_10_20k_sharpen_0.03 (an entropy penalty from
     # 400k: 3-seed exact CVaR 21.36 against 20.33, the greedy gap down from ~2 to ~0.5): the reference guard's low
     # windows are single updates with one or two guard hits among the ~31 tail episodes, i.e. the stochastic policy's
     # own excursions. A penalty late (from 700k, after the paper guard's late seeds mostly leave the guard route)
-    # sharpens the route already found. Tenth session, reference seeds 0-1: −7.53, −5.58 (shipped row: −8.20, −9.50);
-    # reference seed 2 and paper seeds 2 and 4 not run yet.
+    # sharpens the route already found. Reference seeds 0-5: −7.53, −5.58, −5.53, −7.08, −5.94, −5.89 (shipped row:
+    # mean −7.48); paper seeds 2, 4: −5.80, −66.32 (seed 4 is locked on the guard route): the screen fails.
     "rfk_ic_0_down_0.5_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 from 700k",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "ent_coef_schedule:{700000:-0.02}"),
+        (*_MAZE_ROW, "ent_coef_schedule:{700000:-0.02}"),
     ),
     # Added in the eleventh session after rfk_ic_0_down_0.5_sharpen_0.02 (reference guard 6/6, mean −6.26; paper seed 4
     # locked on the guard route: the penalty starts at 700k while it is still there). The paper guard's late leavers
@@ -355,7 +358,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # screen passes.
     "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy bonus 0.01 until 700k, then penalty 0.02",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "ent_coef_schedule:{0:0.01,700000:-0.02}"),
+        (*_MAZE_ROW, "ent_coef_schedule:{0:0.01,700000:-0.02}"),
     ),
     # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
@@ -366,7 +369,7 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     # -7 ones; linear lr decay, which steadied the betting game's final policies, damps the last updates' steps.
     "rfk_ic_0_down_0.5_lin_lr": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, linear lr decay",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "learning_rate:'lin_1e-3'"),
+        (*_MAZE_ROW, "learning_rate:'lin_1e-3'"),
     ),
     # Added after rfk_ic_0_down_0.5_lin_lr's reference-guard seeds 0-2 (-7.96, -7.61, -8.71, no better): under
     # rfk_ic_0_down_0.5 the cap sits 0.14-0.35 above the batch VaR over the last 30 updates (η 1 up, 0.5 down), under
@@ -542,20 +545,20 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
     # Added in the sixth session for the baselines: Return Capping's betting row trains with 10 epochs and linear lr
     # decay (eta_1_lin_lr_ep_10), CVaR-PPO's with the paper's 5 epochs and constant rate; the same two settings for it.
-    "lin_lr_ep_10": ("linear lr decay, 10 epochs", ("learning_rate:'lin_1e-3'", "n_epochs:10")),
+    "lin_lr_ep_10": ("linear lr decay, 10 epochs", _BET_TRAINING),
     # Added in the eleventh session for the baselines: Return Capping's betting row now also collects 20,000 steps per
     # update and sharpens its policy with an entropy penalty from 400k (eta_1_lin_lr_ep_10_20k_sharpen_0.03); the same
     # two settings for CVaR-PPO, whose row already has lin_lr_ep_10's.
     "lin_lr_ep_10_20k_sharpen_0.03": (
         "linear lr decay, 10 epochs, 20,000 steps per update, entropy coefficient -0.03 from 400k",
-        ("learning_rate:'lin_1e-3'", "n_epochs:10", "n_steps:2000", "ent_coef_schedule:{400000:-0.03}"),
+        (*_BET_TRAINING, "n_steps:2000", "ent_coef_schedule:{400000:-0.03}"),
     ),
     # Added in the sixth session for the continuous maze: the reference guard's low windows are updates where a few
     # tail episodes wander (the policy is still random there), and on the betting game twice the epochs per batch gave
     # sharper final policies; target_kl 0.02 still bounds each update.
     "rfk_ic_0_down_0.5_ep_10": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, 10 epochs",
-        (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0", "n_epochs:10"),
+        (*_MAZE_ROW, "n_epochs:10"),
     ),
     # Added in the third session: scale_lin_lr held −4 on both of its seeds; does linear decay help the winner too?
     "rfk_lin_lr": (
