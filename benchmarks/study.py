@@ -108,6 +108,15 @@ on the guard route with 0.04 nats (its screen fails unless it leaves; its refere
 ``rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02`` has the same screen (paper seeds 2 and 4 ≥ −20 first, then
 reference seeds 0-2 by the sixth session's rule, then the fifth session's rule).
 
+Twelfth session (written at 13:30 before its runs). ``rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02`` passed its screen;
+its remaining seeds (reference 3-5, paper 0, 1, 3) decide by the fifth session's rule: it replaces the shipped
+continuous-maze row if all 6 reference seeds end ≥ −20 with a mean above −7.48, and all 5 paper seeds end ≥ −20 with a
+mean above masked CVaR-PPO's −13.86. If it ships, masked CVaR-PPO's continuous-maze row is given the same entropy
+schedule (arm ``rfk_explore_0.01_sharpen_0.02``, its row's training plus the schedule; same training dynamics for
+both) on seeds 0-2 at both guards, and takes it if its 3-seed mean is higher at the paper guard (above −13.86:
+−9.88, −13.62, −18.09) and no lower at the reference guard (−15.65: −10.70, −19.24, −17.01). Return Capping's
+criterion at the paper guard is then read against whichever CVaR-PPO row is shipped.
+
 Examples::
 
     python -m benchmarks.study --envs CappedGuardedMazeDiscrete-v0 --arms all --seeds 0 1 2 3 4
@@ -359,6 +368,12 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy bonus 0.01 until 700k, then penalty 0.02",
         (*_MAZE_ROW, "ent_coef_schedule:{0:0.01,700000:-0.02}"),
+    ),
+    # Added in the twelfth session for masked CVaR-PPO's continuous-maze row (its training, reference_floor_kl, plus
+    # Return Capping's entropy schedule from rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02), so both train alike.
+    "rfk_explore_0.01_sharpen_0.02": (
+        "reference_floor_kl, entropy bonus 0.01 until 700k, then penalty 0.02",
+        (*_RFK, "ent_coef_schedule:{0:0.01,700000:-0.02}"),
     ),
     # Added in the fifth session after rfk_ic_0_down_0.5's reference-guard curves: out of the plateau on 6/6 seeds but
     # with 10-update windows at −11 to −13 after a cap jump (η 1 up), where rfk_eta_0.5_ic_16 (η 0.5 both ways) ended
