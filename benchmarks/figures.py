@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from benchmarks.stats import ENV_ALPHA, exact_optimum, t_interval
 
-__all__ = ["ALGO_LABELS", "CAPPED_ALGOS", "MASKED_ALGOS", "plot_env"]
+__all__ = ["ALGO_LABELS", "CAPPED_ALGOS", "MASKED_ALGOS", "SeedPanel", "plot_env", "plot_seed_panels"]
 
 ALGO_LABELS = {
     "capped_ppo": "Return Capping",
@@ -88,3 +90,71 @@ def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     return written
+
+
+@dataclass(frozen=True)
+class SeedPanel:
+    """
+    One panel of :func:`plot_seed_panels`: one line per seed.
+
+    :param title: The panel's title.
+    :param curves: Per-update curves (``seed``, ``env_steps``, ``batch_cvar``) of the panel's runs.
+    :param lines: Horizontal reference lines, ``(value, label)``; NaN values are left out.
+    """
+
+    title: str
+    curves: pd.DataFrame
+    lines: tuple[tuple[float, str], ...] = ()
+
+
+def plot_seed_panels(
+    panels: Sequence[Sequence[SeedPanel]], title: str, path: Path, ylim: tuple[float, float] | None = None
+) -> Path:
+    """
+    A grid of panels (rows × columns, shared axes) with every seed's batch CVaR curve, where a mean over seeds would
+    hide how each run goes: when it leaves a route, or whether one seed carries a mean. A seed has the same colour in
+    every panel.
+
+    :param panels: The rows of panels (every row as long as the first).
+    :param title: The figure's title.
+    :param path: The PNG to write.
+    :param ylim: The y range (the curves' own when ``None``); values outside it are clipped.
+    :return: ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_rows, n_cols = len(panels), len(panels[0])
+    if n_rows == 0 or n_cols == 0 or any(len(row) != n_cols for row in panels):
+        raise ValueError(f"panels must be a non-empty grid of equal rows, got row lengths {[len(r) for r in panels]}")
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.8 * n_cols, 2.9 * n_rows), sharex=True, sharey=True,
+                             squeeze=False)  # fmt: skip
+    colours = plt.get_cmap("tab10")
+    for row, row_axes in zip(panels, axes, strict=True):
+        for panel, ax in zip(row, row_axes, strict=True):
+            for seed, run in panel.curves.groupby("seed", sort=True):
+                run = run.sort_values("env_steps")
+                ax.plot(run["env_steps"], run["batch_cvar"], color=colours(int(seed) % 10), linewidth=0.8,
+                        label=f"seed {seed}")  # fmt: skip
+            for value, label in panel.lines:
+                if math.isfinite(value):
+                    ax.axhline(value, color="k", linestyle="--" if "target" in label else ":", linewidth=0.9,
+                               label=f"{label} ({value:.3g})")  # fmt: skip
+            if panel.curves.empty:
+                ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center")
+            ax.set_title(panel.title, fontsize=8)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6, loc="lower right", ncol=2)
+    if ylim is not None:
+        axes[0, 0].set_ylim(*ylim)  # (shared by all panels)
+    for ax in axes[-1]:
+        ax.set_xlabel("env steps")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("batch CVaR")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

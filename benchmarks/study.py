@@ -116,6 +116,16 @@ schedule (arm ``rfk_explore_0.01_sharpen_0.02``, its row's training plus the sch
 both) on seeds 0-2 at both guards, and takes it if its 3-seed mean is higher at the paper guard (above −13.86:
 −9.88, −13.62, −18.09) and no lower at the reference guard (−15.65: −10.70, −19.24, −17.01). Return Capping's
 criterion at the paper guard is then read against whichever CVaR-PPO row is shipped.
+Addendum, written at 14:00 before its runs, after the explore arm's paper seed 1 stayed on the guard route (−65.8 from
+the training log: the arm fails the fifth session's rule). A step schedule sharpens every run at the same step: it
+locks a run still on the guard route then (the penalty arm's paper seed 4), and a bonus early changes which runs
+leave (the explore arm's seed 1). ``rfk_ic_0_down_0.5_sharpen_at_cvar_-20`` instead starts the penalty of 0.02 per
+run, from the first update whose batch CVaR reaches −20 (the new ``ent_coef_cvar_schedule``): no guard-route or
+plateau policy reaches it (their CVaR is at most −53 at the reference guard, −65 at the paper's, −32 on the plateau), so
+a run is sharpened only once it is off the guard route, and is the shipped row's run until then. Screen, on the
+seeds where it acts earliest and latest: reference seeds 0-2 by the sixth session's rule (mean above −7.94 with 3/3
+≥ −20) and paper seeds 0, 1 and 4 (each ≥ −20). If it passes, the remaining seeds (reference 3-5, paper 2 and 3)
+decide by the fifth session's rule, and CVaR-PPO's row is then given the same option as above.
 
 Examples::
 
@@ -140,9 +150,11 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.figures import SeedPanel, plot_seed_panels
 from benchmarks.logs import RunLogs, discover
 from benchmarks.metrics import RUN_KEY, collect, merge_rows, read_committed, t_interval
 from benchmarks.run_grid import DEFAULT_RUNS_DIR, REPO_ROOT, Run, is_done, run_one, yaml_rows
+from benchmarks.stats import ENV_ALPHA, route_threshold
 from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
 
 __all__ = [
@@ -368,6 +380,12 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy bonus 0.01 until 700k, then penalty 0.02",
         (*_MAZE_ROW, "ent_coef_schedule:{0:0.01,700000:-0.02}"),
+    ),
+    # Added in the twelfth session after the explore arm's paper seed 1 stayed on the guard route: the penalty of
+    # rfk_ic_0_down_0.5_sharpen_0.02 started per run, once its batch CVaR reaches −20 (off the guard route).
+    "rfk_ic_0_down_0.5_sharpen_at_cvar_-20": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 once a batch CVaR reaches −20",
+        (*_MAZE_ROW, "ent_coef_cvar_schedule:{-20:-0.02}"),
     ),
     # Added in the twelfth session for masked CVaR-PPO's continuous-maze row (its training, reference_floor_kl, plus
     # Return Capping's entropy schedule from rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02), so both train alike.
@@ -596,6 +614,67 @@ TARGETS: dict[str, tuple[float, str]] = {
 VARIANT_TARGETS: dict[tuple[str, str], tuple[float, str]] = {
     ("CappedBetting-v0", "default"): (3.75, "≥ 3.75 at p = 0.8 (the paper code's run)"),
 }
+
+
+#: Per-seed figures written with the tables (``results/<name>.png``): name -> (env, algo, arms (one row each),
+#: variants (one column each, as env kwargs), y range). The continuous maze's shipped row and its two late-entropy
+#: arms at both guards: the trade-off between the reference guard's target and the paper guard's late leavers.
+SEED_FIGURES: dict[str, tuple[str, str, tuple[str, ...], tuple[dict[str, str], ...], tuple[float, float]]] = {
+    "study_CappedGuardedMaze-v0_seeds": (
+        "CappedGuardedMaze-v0",
+        "maskable_capped_ppo",
+        ("rfk_ic_0_down_0.5", "rfk_ic_0_down_0.5_sharpen_0.02", "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02"),
+        ({}, {"penalty_steps": "32", "guard_prob": "0.05", "fixed_guard_cost": "64.0"}),
+        (-90.0, 0.0),
+    ),
+}
+
+
+def seed_figure_panels(
+    curves: pd.DataFrame, env: str, algo: str, arms: Sequence[str], variants: Sequence[dict[str, str]]
+) -> list[list[SeedPanel]]:
+    """
+    The panels of one :data:`SEED_FIGURES` entry: per arm (row) and variant (column), its runs' per-seed curves with
+    the study's target and, for the continuous maze, the guard route's line (:func:`benchmarks.stats.route_threshold`).
+
+    :param curves: The study's per-update curves (``study_curves.csv``).
+    :param env: Env id.
+    :param algo: Algorithm.
+    :param arms: Arms, one row each.
+    :param variants: Env kwargs, one column each (``{}``: the paper's env).
+    :return: The rows of panels.
+    """
+    alpha = ENV_ALPHA.get(env, math.nan)
+    rows = []
+    for arm in arms:
+        row = []
+        for kwargs in variants:
+            variant = Run(env, algo, 0, env_kwargs=tuple(kwargs.items())).variant
+            runs = curves[(curves["arm"] == arm) & (curves["env"] == env) & (curves["algo"] == algo)
+                          & (curves["variant"] == variant)]  # fmt: skip
+            threshold, _ = target(env, variant)
+            route = route_threshold(env, alpha, {key: float(value) for key, value in kwargs.items()})
+            guard = "the paper's guard" if not kwargs else ", ".join(f"{k} {v}" for k, v in kwargs.items())
+            title = f"{arm}\n{guard}: {runs['seed'].nunique()} seeds"
+            row.append(SeedPanel(title, runs, ((threshold, "target"), (route, "guard route below"))))
+        rows.append(row)
+    return rows
+
+
+def write_seed_figures(curves: pd.DataFrame, results_dir: Path) -> list[Path]:
+    """
+    Write :data:`SEED_FIGURES` from the study's curves.
+
+    :param curves: The study's per-update curves.
+    :param results_dir: The folder for the PNGs.
+    :return: The files written.
+    """
+    written = []
+    for name, (env, algo, arms, variants, ylim) in SEED_FIGURES.items():
+        panels = seed_figure_panels(curves, env, algo, arms, variants)
+        title = f"{env}, {algo}: batch CVaR per seed (study arms)"
+        written.append(plot_seed_panels(panels, title, results_dir / f"{name}.png", ylim=ylim))
+    return written
 
 
 def target(env: str, variant: str) -> tuple[float, str]:
@@ -931,6 +1010,7 @@ def write_tables(results_dir: Path, write: bool) -> str | None:
         if not collapse_rows.empty:
             collapse_rows.to_csv(results_dir / "study_collapses.csv", index=False, float_format="%.6g")
         (results_dir / "study.md").write_text(text)
+        write_seed_figures(curves, results_dir)
     return text
 
 

@@ -195,3 +195,34 @@ def test_study_writes_its_tables_after_every_finished_run(tmp_path: Path, monkey
     finished.clear()
     assert study.main(argv[:-1]) == 0
     assert written == [[1.0]]
+
+
+def test_seed_figure_panels_take_each_arm_and_guard_with_its_target_and_route_lines(tmp_path: Path) -> None:
+    from benchmarks.figures import plot_seed_panels
+    from benchmarks.study import SEED_FIGURES, seed_figure_panels
+
+    env, algo, arms, variants, ylim = SEED_FIGURES["study_CappedGuardedMaze-v0_seeds"]
+    reference = "penalty_steps_32_guard_prob_0.05_fixed_guard_cost_64.0"
+    rows = [
+        {"arm": arm, "env": env, "algo": algo, "variant": variant, "seed": seed, "env_steps": step, "batch_cvar": -seed}
+        for arm in (arms[0], "other_arm")
+        for variant in ("default", reference)
+        for seed in (0, 1, 2)
+        for step in (10_000, 20_000)
+    ]
+    rows.append({**rows[0], "algo": "maskable_cvar_ppo", "seed": 7})  # another algorithm's run: not in the panels
+    panels = seed_figure_panels(pd.DataFrame(rows), env, algo, arms, variants)
+    assert [len(row) for row in panels] == [len(variants)] * len(arms)
+    paper, ref = panels[0]
+    assert sorted(paper.curves["seed"].unique()) == [0, 1, 2] and set(paper.curves["variant"]) == {"default"}
+    assert set(ref.curves["variant"]) == {reference} and "3 seeds" in ref.title
+    assert panels[1][0].curves.empty  # an arm without runs gets an empty panel
+    # The study's target (-7) and the guard route's line: half the bound on a guard-route policy's CVaR (-65.4 at the
+    # paper's guard, 11 - 64 = -53 at the reference code's fixed cost 64).
+    lines = [{label: value for value, label in panel.lines} for panel in (paper, ref)]
+    assert lines[0] == pytest.approx({"target": -7.0, "guard route below": -32.7}, abs=0.05)
+    assert lines[1] == pytest.approx({"target": -7.0, "guard route below": -26.5})
+    path = plot_seed_panels(panels, "t", tmp_path / "f.png", ylim=ylim)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="panels must be a non-empty grid"):
+        plot_seed_panels([panels[0], panels[1][:1]], "t", tmp_path / "g.png")

@@ -11,6 +11,7 @@ an adjusted reward, *before* SB3 adds its timeout bootstrap ``γ·V(terminal_obs
 from __future__ import annotations
 
 import io
+import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -222,6 +223,7 @@ class EpisodeReturnMixin:
 
     cvar_alpha: float
     episode_returns: EpisodeReturns | None
+    last_batch_cvar: float
     _recorder_venv: EpisodeRecorderVecEnv | None
     # Provided by BaseAlgorithm.
     env: VecEnv | None
@@ -231,6 +233,8 @@ class EpisodeReturnMixin:
     def _init_episode_returns(self) -> None:
         self.episode_returns = None
         self._recorder_venv = None
+        # CVaR_α of the last rollout's finished episodes (uncapped; NaN before the first, or when none finished).
+        self.last_batch_cvar = math.nan
 
     def _reward_adjustment(self) -> RewardAdjustment | None:
         """:return: The per-step reward adjustment for the next rollout, or ``None`` to keep raw rewards."""
@@ -333,9 +337,10 @@ class EpisodeReturnMixin:
             return False
         returns = self.episode_returns.finished_returns
         self.logger.record("rollout/n_episodes", len(returns))
+        self.last_batch_cvar = cvar(returns, self.cvar_alpha) if len(returns) > 0 else math.nan
         if len(returns) > 0:
             self.logger.record("rollout/var", var(returns, self.cvar_alpha))
-            self.logger.record("rollout/cvar", cvar(returns, self.cvar_alpha))
+            self.logger.record("rollout/cvar", self.last_batch_cvar)
         self._on_rollout_collected(self.episode_returns)
         return True
 

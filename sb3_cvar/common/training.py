@@ -39,6 +39,14 @@ And one changes a PPO coefficient over training:
   entropy coefficient (the latest entry reached wins; before the first, the constructor's ``ent_coef``). A negative
   coefficient penalises entropy: it sharpens a policy whose most likely actions are already the right ones, which
   a small, noisy advantage signal does only slowly. ``train/ent_coef`` logs the value used. Not in the paper.
+- ``ent_coef_cvar_schedule`` (default ``None``): ``{batch CVaR level: ent_coef}``, keyed on how far the policy has
+  come rather than on env steps. An update whose rollout's batch CVaR_α (``rollout/cvar``: the uncapped returns of
+  the episodes that finished in it) is at or above a level *reaches* that level; from then on every update uses the
+  entry of the highest level reached so far, whatever later batches do (``ent_coef_cvar_level`` holds it, saved with
+  the model; a ``learn()`` that resets ``num_timesteps`` clears it). Before any level is reached the coefficient is
+  ``ent_coef_schedule``'s (or the constructor's ``ent_coef``). Its use: sharpen a policy only once it is on a good
+  route, per run, where a step schedule sharpens every run at the same step, and so locks a run that is still on a
+  bad route at that step onto it (the continuous Guarded Maze's late leavers). Not in the paper.
 
 The two remaining differences are SB3 arguments already: PyTorch's default initialisation is
 ``policy_kwargs=dict(ortho_init=False)``, a linear learning-rate decay is RL Zoo's ``learning_rate: lin_1e-3``.
@@ -68,10 +76,12 @@ __all__ = [
     "TRAINING_OPTION_DEFAULTS",
     "VALUE_LOSSES",
     "TrainingOptionsMixin",
+    "check_ent_coef_cvar_schedule",
     "check_ent_coef_schedule",
     "check_n_steps_schedule",
     "check_training_options",
     "generalized_advantages",
+    "reached_cvar_level",
     "scheduled_n_steps",
     "scheduled_value",
 ]
@@ -171,6 +181,47 @@ def check_ent_coef_schedule(value: Any) -> dict[int, float] | None:
     """
 
     return _check_step_schedule(value, "ent_coef_schedule", "ent_coef (finite float)", _finite)
+
+
+def check_ent_coef_cvar_schedule(value: Any) -> dict[float, float] | None:
+    """
+    Validate ``ent_coef_cvar_schedule`` (see the module docstring).
+
+    :param value: ``None``, or a non-empty mapping from batch CVaR levels (finite numbers in the env's raw return
+        units, or their decimal strings as JSON gives them back after ``save()``) to entropy coefficients (finite
+        numbers; negative ones penalise entropy).
+    :return: ``None``, or the schedule as ``float -> float`` sorted by level.
+    :raises ValueError: Naming the parameter and its accepted values.
+    """
+    if value is None:
+        return None
+    expected = "None or a non-empty mapping {batch CVaR level (finite float): ent_coef (finite float)}"
+    if not isinstance(value, Mapping) or not value:
+        raise ValueError(f"ent_coef_cvar_schedule must be {expected}, got {value!r}")
+    schedule = {}
+    for level, entry in value.items():
+        try:
+            level_float = _finite(float(level)) if isinstance(level, str) else _finite(level)
+        except ValueError:
+            level_float = None
+        checked = _finite(entry)
+        if level_float is None or checked is None:
+            raise ValueError(f"ent_coef_cvar_schedule must be {expected}, got the entry {level!r}: {entry!r}")
+        schedule[level_float] = checked
+    return dict(sorted(schedule.items()))
+
+
+def reached_cvar_level(schedule: Mapping[float, Any], reached: float | None, batch_cvar: float) -> float | None:
+    """
+    :param schedule: A checked ``ent_coef_cvar_schedule``.
+    :param reached: The highest level reached before this update, or ``None``.
+    :param batch_cvar: This update's batch CVaR (NaN when no episode finished: it reaches nothing).
+    :return: The highest level reached so far, this update included, or ``None``.
+    """
+    levels = [level for level in schedule if batch_cvar >= level]
+    if reached is not None:
+        levels.append(reached)
+    return max(levels) if levels else None
 
 
 def _check_step_schedule(value: Any, name: str, what: str, convert: Any) -> dict[int, Any] | None:
@@ -318,6 +369,7 @@ class TrainingOptionsMixin:
         minibatch_sampling: str = "permutation",
         n_steps_schedule: dict[int, int] | None = None,
         ent_coef_schedule: dict[int, float] | None = None,
+        ent_coef_cvar_schedule: dict[float, float] | None = None,
         **kwargs: Any,
     ) -> None:
         options = check_training_options(
@@ -325,9 +377,13 @@ class TrainingOptionsMixin:
         )
         schedule = check_n_steps_schedule(n_steps_schedule)
         ent_schedule = check_ent_coef_schedule(ent_coef_schedule)
+        cvar_schedule = check_ent_coef_cvar_schedule(ent_coef_cvar_schedule)
         super().__init__(*args, **kwargs)
         self.n_steps_schedule = schedule
         self.ent_coef_schedule = ent_schedule
+        self.ent_coef_cvar_schedule = cvar_schedule
+        # The highest level of ent_coef_cvar_schedule a batch CVaR has reached (None: none yet).
+        self.ent_coef_cvar_level: float | None = None
         # The constructor's ent_coef, for updates before the schedule's first entry (the schedule sets self.ent_coef).
         self._initial_ent_coef: float = self.ent_coef
         # The constructor's n_steps: the schedule changes self.n_steps, and a new learn() starts from this again.
@@ -348,9 +404,17 @@ class TrainingOptionsMixin:
         # as {"500000": 2000}; it (or a schedule given to load() as a keyword) is checked and restored here.
         self.n_steps_schedule = check_n_steps_schedule(getattr(self, "n_steps_schedule", None))
         self.ent_coef_schedule = check_ent_coef_schedule(getattr(self, "ent_coef_schedule", None))
+        self.ent_coef_cvar_schedule = check_ent_coef_cvar_schedule(getattr(self, "ent_coef_cvar_schedule", None))
+        level = getattr(self, "ent_coef_cvar_level", None)
+        self.ent_coef_cvar_level = None if level is None else float(level)
         if not hasattr(self, "_initial_ent_coef"):  # loading a model saved before the option existed
             self._initial_ent_coef = self.ent_coef
         super()._setup_model()  # type: ignore[misc]
+
+    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True, *args, **kwargs):
+        if reset_num_timesteps:  # a new training run: no ent_coef_cvar_schedule level reached yet
+            self.ent_coef_cvar_level = None
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, *args, **kwargs)  # type: ignore[misc]
 
     def collect_rollouts(
         self, env: Any, callback: Any, rollout_buffer: Any, n_rollout_steps: int, *args: Any, **kwargs: Any
@@ -380,9 +444,18 @@ class TrainingOptionsMixin:
 
     def train(self) -> None:
         """The PPO update: SB3's own with default options, else the one below with the options applied."""
-        ent_schedule = getattr(self, "ent_coef_schedule", None)  # models saved before the option existed have none
-        if ent_schedule is not None:
-            self.ent_coef = float(scheduled_value(ent_schedule, self._initial_ent_coef, self.num_timesteps))
+        ent_schedule = getattr(self, "ent_coef_schedule", None)  # models saved before the options existed have none
+        cvar_schedule = getattr(self, "ent_coef_cvar_schedule", None)
+        if ent_schedule is not None or cvar_schedule is not None:
+            coef = scheduled_value(ent_schedule, self._initial_ent_coef, self.num_timesteps)
+            if cvar_schedule is not None:
+                # The batch CVaR of the rollout just collected (EpisodeReturnMixin records it; NaN: no episode ended).
+                batch_cvar = float(getattr(self, "last_batch_cvar", math.nan))
+                self.ent_coef_cvar_level = reached_cvar_level(cvar_schedule, self.ent_coef_cvar_level, batch_cvar)
+                if self.ent_coef_cvar_level is not None:
+                    coef = cvar_schedule[self.ent_coef_cvar_level]
+                    self.logger.record("train/ent_coef_cvar_level", self.ent_coef_cvar_level)
+            self.ent_coef = float(coef)
             self.logger.record("train/ent_coef", self.ent_coef)
         if self._uses_sb3_train():
             super().train()  # type: ignore[misc]
