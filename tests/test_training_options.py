@@ -358,3 +358,72 @@ def test_ent_coef_schedule_survives_save_and_load_and_resumes(tmp_path: object) 
 def test_bad_ent_coef_schedule_is_refused_at_construction(schedule: object) -> None:
     with pytest.raises(ValueError, match=r"ent_coef_schedule must be None or a non-empty mapping \{env steps"):
         CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "ent_coef_schedule": schedule})
+
+
+# One env copy, 4 one-step episodes per rollout, all with the same return, so each rollout's batch CVaR is that return:
+# -50, -10, -50, 5 (then cyclically).
+CVAR_SCRIPT = [[-50.0]] * 4 + [[-10.0]] * 4 + [[-50.0]] * 4 + [[5.0]] * 4
+CVAR_KWARGS = {**TINY, "n_steps": 4, "batch_size": 4, "n_epochs": 1, "ent_coef": 0.25, "cvar_alpha": 0.5}
+
+
+def cvar_env() -> DummyVecEnv:
+    return DummyVecEnv([lambda: ScriptedRewardEnv(CVAR_SCRIPT)])
+
+
+@pytest.mark.parametrize("cls", [CappedPPO, CVaRPPO])
+def test_ent_coef_cvar_schedule_switches_once_a_batch_cvar_reaches_a_level_and_stays(cls: type) -> None:
+    model = cls("MlpPolicy", cvar_env(), **CVAR_KWARGS, ent_coef_cvar_schedule={-20: -0.5, 0: 0.125})
+    updates = record_updates(model)
+    model.learn(16)
+    # -50: below every level (the constructor's 0.25); -10 reaches -20; -50 again keeps it; 5 reaches 0.
+    assert updates == [(4, 0.25), (8, -0.5), (12, -0.5), (16, 0.125)]
+    assert model.ent_coef_cvar_level == 0.0 and model.last_batch_cvar == 5.0
+    # A new learn() (num_timesteps reset) starts with no level reached (its first batch, at -50, reaches none).
+    updates.clear()
+    model.learn(4)
+    assert updates == [(4, 0.25)] and model.ent_coef_cvar_level is None
+
+
+def test_ent_coef_cvar_schedule_overrides_the_step_schedule_once_reached() -> None:
+    model = CappedPPO("MlpPolicy", cvar_env(), **CVAR_KWARGS, ent_coef_schedule={0: 0.5, 12: 0.0625},
+                      ent_coef_cvar_schedule={-20: -0.5})  # fmt: skip
+    updates = record_updates(model)
+    model.learn(8)
+    assert updates == [(4, 0.5), (8, -0.5)]
+    # Without a level reached, the step schedule decides (here: a script that never gets above -50).
+    low = CappedPPO("MlpPolicy", DummyVecEnv([lambda: ScriptedRewardEnv([[-50.0]])]), **CVAR_KWARGS,
+                    ent_coef_schedule={0: 0.5, 12: 0.0625}, ent_coef_cvar_schedule={-20: -0.5})  # fmt: skip
+    low_updates = record_updates(low)
+    low.learn(16)
+    assert low_updates == [(4, 0.5), (8, 0.5), (12, 0.0625), (16, 0.0625)] and low.ent_coef_cvar_level is None
+
+
+def test_a_rollout_without_finished_episodes_reaches_no_level() -> None:
+    # Episodes of 6 steps, rollouts of 4: the first rollout ends none (batch CVaR NaN), the second ends one (-60).
+    model = CappedPPO("MlpPolicy", DummyVecEnv([lambda: ScriptedRewardEnv([[-10.0] * 6])]), **CVAR_KWARGS,
+                      ent_coef_cvar_schedule={-1000: -0.5})  # fmt: skip
+    updates = record_updates(model)
+    with pytest.warns(RuntimeWarning, match="no episode finished"):
+        model.learn(8)
+    assert updates == [(4, 0.25), (8, -0.5)]
+
+
+def test_ent_coef_cvar_level_survives_save_and_load(tmp_path: object) -> None:
+    model = CappedPPO("MlpPolicy", cvar_env(), **CVAR_KWARGS, ent_coef_cvar_schedule={-20: -0.5})
+    model.learn(8)
+    model.save(tmp_path / "m.zip")  # type: ignore[operator]
+    loaded = CappedPPO.load(tmp_path / "m.zip", env=cvar_env())  # type: ignore[operator]
+    assert loaded.ent_coef_cvar_schedule == {-20.0: -0.5} and loaded.ent_coef_cvar_level == -20.0
+    updates = record_updates(loaded)
+    loaded.learn(4, reset_num_timesteps=False)  # the loaded env starts the script again: a batch at -50
+    assert updates == [(12, -0.5)]
+    with pytest.raises(ValueError, match="ent_coef_cvar_schedule must be"):
+        CappedPPO.load(tmp_path / "m.zip", ent_coef_cvar_schedule={-20: "low"})  # type: ignore[operator]
+
+
+@pytest.mark.parametrize(
+    "schedule", [{}, [(-20, 0.1)], {"x": 0.1}, {float("nan"): 0.1}, {-20: float("inf")}, {-20: True}, {True: 0.1}, {-20: None}]
+)
+def test_bad_ent_coef_cvar_schedule_is_refused_at_construction(schedule: object) -> None:
+    with pytest.raises(ValueError, match=r"ent_coef_cvar_schedule must be None or a non-empty mapping \{batch CVaR level"):
+        CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "ent_coef_cvar_schedule": schedule})
