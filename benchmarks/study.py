@@ -126,6 +126,16 @@ a run is sharpened only once it is off the guard route, and is the shipped row's
 seeds where it acts earliest and latest: reference seeds 0-2 by the sixth session's rule (mean above −7.94 with 3/3
 ≥ −20) and paper seeds 0, 1 and 4 (each ≥ −20). If it passes, the remaining seeds (reference 3-5, paper 2 and 3)
 decide by the fifth session's rule, and CVaR-PPO's row is then given the same option as above.
+Second addendum, written at 14:45 before its runs, after reference seed 2 of ``rfk_ic_0_down_0.5_sharpen_at_cvar_-20``
+(sharpened from ~150k) fell onto the guard route at 770k at 0.01 nats (−50 at 900k: its screen fails; reference seeds
+0 and 1: −5.95 and ~−6; paper seed 4 −18.46, sharpened from ~970k). ``rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20``
+applies the penalty from 700k *and* only once a batch CVaR has reached −20 (``ent_coef_cvar_start``). It is the same
+computation as ``rfk_ic_0_down_0.5_sharpen_0.02`` for every run that reaches −20 before 700k (same seed, same machine),
+which is every reference seed of the shipped row, and as ``rfk_ic_0_down_0.5_sharpen_at_cvar_-20`` for every run
+that first reaches it after 700k (paper seed 4). Its unknown runs are the paper seeds 0-3, so they are its screen:
+each must end ≥ −20. If they do, its reference seeds 0-5 and paper seed 4 are run under its own name (they are
+expected to repeat those arms' figures: −6.26 over the 6 reference seeds, −18.46) and it ships by the fifth
+session's rule.
 
 Examples::
 
@@ -387,6 +397,12 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 once a batch CVaR reaches −20",
         (*_MAZE_ROW, "ent_coef_cvar_schedule:{-20:-0.02}"),
     ),
+    # Added in the twelfth session after rfk_ic_0_down_0.5_sharpen_at_cvar_-20's reference seed 2 fell onto the guard
+    # route at 770k, 600k steps into its penalty: the penalty from 700k, and only for a run off the guard route.
+    "rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20": (
+        "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 from 700k once a batch CVaR reaches −20",
+        (*_MAZE_ROW, "ent_coef_cvar_schedule:{-20:-0.02}", "ent_coef_cvar_start:700000"),
+    ),
     # Added in the twelfth session for masked CVaR-PPO's continuous-maze row (its training, reference_floor_kl, plus
     # Return Capping's entropy schedule from rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02), so both train alike.
     "rfk_explore_0.01_sharpen_0.02": (
@@ -617,13 +633,19 @@ VARIANT_TARGETS: dict[tuple[str, str], tuple[float, str]] = {
 
 
 #: Per-seed figures written with the tables (``results/<name>.png``): name -> (env, algo, arms (one row each),
-#: variants (one column each, as env kwargs), y range). The continuous maze's shipped row and its two late-entropy
+#: variants (one column each, as env kwargs), y range). The continuous maze's shipped row and its entropy-schedule
 #: arms at both guards: the trade-off between the reference guard's target and the paper guard's late leavers.
 SEED_FIGURES: dict[str, tuple[str, str, tuple[str, ...], tuple[dict[str, str], ...], tuple[float, float]]] = {
     "study_CappedGuardedMaze-v0_seeds": (
         "CappedGuardedMaze-v0",
         "maskable_capped_ppo",
-        ("rfk_ic_0_down_0.5", "rfk_ic_0_down_0.5_sharpen_0.02", "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02"),
+        (
+            "rfk_ic_0_down_0.5",
+            "rfk_ic_0_down_0.5_sharpen_0.02",
+            "rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02",
+            "rfk_ic_0_down_0.5_sharpen_at_cvar_-20",
+            "rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20",
+        ),
         ({}, {"penalty_steps": "32", "guard_prob": "0.05", "fixed_guard_cost": "64.0"}),
         (-90.0, 0.0),
     ),

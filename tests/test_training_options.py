@@ -427,3 +427,18 @@ def test_ent_coef_cvar_level_survives_save_and_load(tmp_path: object) -> None:
 def test_bad_ent_coef_cvar_schedule_is_refused_at_construction(schedule: object) -> None:
     with pytest.raises(ValueError, match=r"ent_coef_cvar_schedule must be None or a non-empty mapping \{batch CVaR level"):
         CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "ent_coef_cvar_schedule": schedule})
+
+
+def test_ent_coef_cvar_start_delays_a_level_reached_before_it() -> None:
+    model = CappedPPO("MlpPolicy", cvar_env(), **CVAR_KWARGS, ent_coef_cvar_schedule={-20: -0.5}, ent_coef_cvar_start=12)
+    updates = record_updates(model)
+    model.learn(16)
+    # The batch at 8 env steps (-10) reaches -20, but its coefficient applies only from 12 (whose own batch is -50).
+    assert updates == [(4, 0.25), (8, 0.25), (12, -0.5), (16, -0.5)]
+    assert CappedPPO("MlpPolicy", cvar_env(), **CVAR_KWARGS, ent_coef_cvar_start=7e5).ent_coef_cvar_start == 700_000
+
+
+@pytest.mark.parametrize("start", [-1, 10.5, "12", None, True, float("nan")])
+def test_bad_ent_coef_cvar_start_is_refused_at_construction(start: object) -> None:
+    with pytest.raises(ValueError, match=r"ent_coef_cvar_start must be a whole number of env steps >= 0"):
+        CappedPPO("MlpPolicy", scripted_env(), **{**TINY, "ent_coef_cvar_start": start})

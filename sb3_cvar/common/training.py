@@ -47,6 +47,9 @@ And one changes a PPO coefficient over training:
   ``ent_coef_schedule``'s (or the constructor's ``ent_coef``). Its use: sharpen a policy only once it is on a good
   route, per run, where a step schedule sharpens every run at the same step, and so locks a run that is still on a
   bad route at that step onto it (the continuous Guarded Maze's late leavers). Not in the paper.
+- ``ent_coef_cvar_start`` (default 0, env steps): the levels' coefficients apply only to updates at or after it (a
+  level reached earlier counts from then on). Combined, a run is sharpened once it is both good and late enough:
+  a policy sharpened early has longer to drift, near-deterministic, into a collapse.
 
 The two remaining differences are SB3 arguments already: PyTorch's default initialisation is
 ``policy_kwargs=dict(ortho_init=False)``, a linear learning-rate decay is RL Zoo's ``learning_rate: lin_1e-3``.
@@ -77,6 +80,7 @@ __all__ = [
     "VALUE_LOSSES",
     "TrainingOptionsMixin",
     "check_ent_coef_cvar_schedule",
+    "check_ent_coef_cvar_start",
     "check_ent_coef_schedule",
     "check_n_steps_schedule",
     "check_training_options",
@@ -209,6 +213,20 @@ def check_ent_coef_cvar_schedule(value: Any) -> dict[float, float] | None:
             raise ValueError(f"ent_coef_cvar_schedule must be {expected}, got the entry {level!r}: {entry!r}")
         schedule[level_float] = checked
     return dict(sorted(schedule.items()))
+
+
+def check_ent_coef_cvar_start(value: Any) -> int:
+    """
+    Validate ``ent_coef_cvar_start`` (see the module docstring).
+
+    :param value: Env steps, a whole number ``>= 0`` (whole floats such as YAML's ``7e5`` are accepted).
+    :return: It as an int.
+    :raises ValueError: Naming the parameter and its accepted values.
+    """
+    whole = _whole(value)
+    if whole is None or whole < 0:
+        raise ValueError(f"ent_coef_cvar_start must be a whole number of env steps >= 0, got {value!r}")
+    return whole
 
 
 def reached_cvar_level(schedule: Mapping[float, Any], reached: float | None, batch_cvar: float) -> float | None:
@@ -370,6 +388,7 @@ class TrainingOptionsMixin:
         n_steps_schedule: dict[int, int] | None = None,
         ent_coef_schedule: dict[int, float] | None = None,
         ent_coef_cvar_schedule: dict[float, float] | None = None,
+        ent_coef_cvar_start: int = 0,
         **kwargs: Any,
     ) -> None:
         options = check_training_options(
@@ -378,10 +397,12 @@ class TrainingOptionsMixin:
         schedule = check_n_steps_schedule(n_steps_schedule)
         ent_schedule = check_ent_coef_schedule(ent_coef_schedule)
         cvar_schedule = check_ent_coef_cvar_schedule(ent_coef_cvar_schedule)
+        cvar_start = check_ent_coef_cvar_start(ent_coef_cvar_start)
         super().__init__(*args, **kwargs)
         self.n_steps_schedule = schedule
         self.ent_coef_schedule = ent_schedule
         self.ent_coef_cvar_schedule = cvar_schedule
+        self.ent_coef_cvar_start = cvar_start
         # The highest level of ent_coef_cvar_schedule a batch CVaR has reached (None: none yet).
         self.ent_coef_cvar_level: float | None = None
         # The constructor's ent_coef, for updates before the schedule's first entry (the schedule sets self.ent_coef).
@@ -405,6 +426,7 @@ class TrainingOptionsMixin:
         self.n_steps_schedule = check_n_steps_schedule(getattr(self, "n_steps_schedule", None))
         self.ent_coef_schedule = check_ent_coef_schedule(getattr(self, "ent_coef_schedule", None))
         self.ent_coef_cvar_schedule = check_ent_coef_cvar_schedule(getattr(self, "ent_coef_cvar_schedule", None))
+        self.ent_coef_cvar_start = check_ent_coef_cvar_start(getattr(self, "ent_coef_cvar_start", 0))
         level = getattr(self, "ent_coef_cvar_level", None)
         self.ent_coef_cvar_level = None if level is None else float(level)
         if not hasattr(self, "_initial_ent_coef"):  # loading a model saved before the option existed
@@ -452,7 +474,7 @@ class TrainingOptionsMixin:
                 # The batch CVaR of the rollout just collected (EpisodeReturnMixin records it; NaN: no episode ended).
                 batch_cvar = float(getattr(self, "last_batch_cvar", math.nan))
                 self.ent_coef_cvar_level = reached_cvar_level(cvar_schedule, self.ent_coef_cvar_level, batch_cvar)
-                if self.ent_coef_cvar_level is not None:
+                if self.ent_coef_cvar_level is not None and self.num_timesteps >= self.ent_coef_cvar_start:
                     coef = cvar_schedule[self.ent_coef_cvar_level]
                     self.logger.record("train/ent_coef_cvar_level", self.ent_coef_cvar_level)
             self.ent_coef = float(coef)
