@@ -135,7 +135,8 @@ which is every reference seed of the shipped row, and as ``rfk_ic_0_down_0.5_sha
 that first reaches it after 700k (paper seed 4). Its unknown runs are the paper seeds 0-3, so they are its screen:
 each must end ≥ −20. If they do, its reference seeds 0-5 and paper seed 4 are run under its own name (they are
 expected to repeat those arms' figures: −6.26 over the 6 reference seeds, −18.46) and it ships by the fifth
-session's rule.
+session's rule. Masked CVaR-PPO's maze row is then tried with the same penalty (``rfk_sharpen_0.02_after_cvar_-20``,
+added at 14:50 before any CVaR-PPO run) by the rule above (seeds 0-2 at both guards).
 
 Examples::
 
@@ -402,6 +403,12 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
     "rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20": (
         "reference_floor_kl, η 1 up and 0.5 down, initial cap 0, entropy penalty 0.02 from 700k once a batch CVaR reaches −20",
         (*_MAZE_ROW, "ent_coef_cvar_schedule:{-20:-0.02}", "ent_coef_cvar_start:700000"),
+    ),
+    # Added in the twelfth session for masked CVaR-PPO's continuous-maze row, if Return Capping's takes
+    # rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20: its row's training plus the same per-run penalty.
+    "rfk_sharpen_0.02_after_cvar_-20": (
+        "reference_floor_kl, entropy penalty 0.02 from 700k once a batch CVaR reaches −20",
+        (*_RFK, "ent_coef_cvar_schedule:{-20:-0.02}", "ent_coef_cvar_start:700000"),
     ),
     # Added in the twelfth session for masked CVaR-PPO's continuous-maze row (its training, reference_floor_kl, plus
     # Return Capping's entropy schedule from rfk_ic_0_down_0.5_explore_0.01_sharpen_0.02), so both train alike.
