@@ -214,7 +214,16 @@ _BET_EP10 = ("cap_eta:1.0", *_BET_TRAINING)
 #: The algorithms with :mod:`sb3_cvar.common.training`'s options (the arms set them).
 TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
 #: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
-_IMPLICIT = {**TRAINING_OPTION_DEFAULTS, "vf_coef": 0.5, "target_kl": None}
+_IMPLICIT = {
+    **TRAINING_OPTION_DEFAULTS,
+    # The schedule options are off unless an arm sets them (a shipped row's schedule is not inherited).
+    "n_steps_schedule": None,
+    "ent_coef_schedule": None,
+    "ent_coef_cvar_schedule": None,
+    "ent_coef_cvar_start": 0,
+    "vf_coef": 0.5,
+    "target_kl": None,
+}
 #: Every arm starts from SB3's PPO training (these ``-params`` items come first, so an arm's own items override
 #: them): the arms then mean the same whatever training options a shipped YAML row carries.
 SB3_TRAINING: tuple[str, ...] = (*(f"{key}:{value!r}" for key, value in _IMPLICIT.items()), _ORTHO_ON)

@@ -62,6 +62,12 @@ def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None
     plain = parser.parse_args(["-params", *arm_params("sb3_default")]).params
     assert {key: plain[key] for key in TRAINING_OPTION_DEFAULTS} == TRAINING_OPTION_DEFAULTS
     assert plain["target_kl"] is None and plain["vf_coef"] == 0.5 and "ortho_init" not in plain["policy_kwargs"]
+    # The schedules too: an arm means the same whether or not the row ships one (the betting row ships one).
+    schedules = ("n_steps_schedule", "ent_coef_schedule", "ent_coef_cvar_schedule")
+    assert all(plain[key] is None for key in schedules) and plain["ent_coef_cvar_start"] == 0
+    penalised = parser.parse_args(["-params", *arm_params("rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20")]).params
+    assert penalised["ent_coef_cvar_schedule"] == {-20: -0.02} and penalised["ent_coef_cvar_start"] == 700000
+    assert penalised["ent_coef_schedule"] is None
     winner = parser.parse_args(["-params", *arm_params("reference_floor_kl")]).params
     assert winner["advantage_std_floor"] == 1.0 and winner["target_kl"] == 0.02
     assert "ortho_init=False" in winner["policy_kwargs"]

@@ -197,22 +197,9 @@ def check_ent_coef_cvar_schedule(value: Any) -> dict[float, float] | None:
     :return: ``None``, or the schedule as ``float -> float`` sorted by level.
     :raises ValueError: Naming the parameter and its accepted values.
     """
-    if value is None:
-        return None
-    expected = "None or a non-empty mapping {batch CVaR level (finite float): ent_coef (finite float)}"
-    if not isinstance(value, Mapping) or not value:
-        raise ValueError(f"ent_coef_cvar_schedule must be {expected}, got {value!r}")
-    schedule = {}
-    for level, entry in value.items():
-        try:
-            level_float = _finite(float(level)) if isinstance(level, str) else _finite(level)
-        except ValueError:
-            level_float = None
-        checked = _finite(entry)
-        if level_float is None or checked is None:
-            raise ValueError(f"ent_coef_cvar_schedule must be {expected}, got the entry {level!r}: {entry!r}")
-        schedule[level_float] = checked
-    return dict(sorted(schedule.items()))
+    return _check_schedule(
+        value, "ent_coef_cvar_schedule", "batch CVaR level (finite float)", _cvar_level, "ent_coef (finite float)", _finite
+    )
 
 
 def check_ent_coef_cvar_start(value: Any) -> int:
@@ -251,18 +238,49 @@ def _check_step_schedule(value: Any, name: str, what: str, convert: Any) -> dict
     :return: ``None``, or the checked schedule sorted by env steps (string keys of whole numbers, as JSON gives
         them back after ``save()``, are accepted).
     """
+    return _check_schedule(value, name, "env steps (int >= 0)", _env_steps, what, convert)
+
+
+def _env_steps(key: Any) -> int | None:
+    """:return: A schedule key as env steps (an int ``>= 0``; JSON's decimal strings accepted), else ``None``."""
+    steps = int(key) if isinstance(key, str) and key.isdigit() else _whole(key)
+    return steps if steps is not None and steps >= 0 else None
+
+
+def _cvar_level(key: Any) -> float | None:
+    """:return: A schedule key as a batch CVaR level (a finite float; JSON's decimal strings accepted), else ``None``."""
+    if isinstance(key, str):
+        try:
+            return _finite(float(key))
+        except ValueError:
+            return None
+    return _finite(key)
+
+
+def _check_schedule(value: Any, name: str, key_what: str, convert_key: Any, what: str, convert: Any) -> dict[Any, Any] | None:
+    """
+    The mapping walk shared by the schedule options.
+
+    :param value: The schedule as given: ``None`` or a mapping.
+    :param name: The parameter's name, for the error.
+    :param key_what: The accepted keys, for the error.
+    :param convert_key: Maps one key to its checked form, or to ``None`` if it is not accepted.
+    :param what: The accepted values, for the error.
+    :param convert: Maps one value to its checked form, or to ``None`` if it is not accepted.
+    :return: ``None``, or the checked schedule sorted by key.
+    :raises ValueError: Naming the parameter and its accepted keys and values.
+    """
     if value is None:
         return None
-    expected = f"None or a non-empty mapping {{env steps (int >= 0): {what}}}"
+    expected = f"None or a non-empty mapping {{{key_what}: {what}}}"
     if not isinstance(value, Mapping) or not value:
         raise ValueError(f"{name} must be {expected}, got {value!r}")
     schedule = {}
-    for start, entry in value.items():
-        start_int = int(start) if isinstance(start, str) and start.isdigit() else _whole(start)
-        checked = convert(entry)
-        if start_int is None or start_int < 0 or checked is None:
-            raise ValueError(f"{name} must be {expected}, got the entry {start!r}: {entry!r}")
-        schedule[start_int] = checked
+    for key, entry in value.items():
+        checked_key, checked = convert_key(key), convert(entry)
+        if checked_key is None or checked is None:
+            raise ValueError(f"{name} must be {expected}, got the entry {key!r}: {entry!r}")
+        schedule[checked_key] = checked
     return dict(sorted(schedule.items()))
 
 
