@@ -202,8 +202,9 @@ _ORTHO_ON = f'policy_kwargs:"dict({_NET}, optimizer_kwargs=dict(fused=True))"'
 _ORTHO_OFF = f'policy_kwargs:"dict({_NET}, ortho_init=False, optimizer_kwargs=dict(fused=True))"'
 #: The reference-code training with the advantages' std floored at 1 and KL early stopping (``reference_floor_kl``).
 _RFK = (*_REFERENCE, _ORTHO_OFF, "advantage_std_floor:1.0", "target_kl:0.02")
-#: The shipped continuous-maze row's settings on top of SB3's training (arm ``rfk_ic_0_down_0.5``); its variations add
-#: to them.
+#: The continuous-maze row's settings on top of SB3's training up to the thirteenth session (arm ``rfk_ic_0_down_0.5``);
+#: its variations add to them. The shipped row now adds the per-run entropy penalty of
+#: ``rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20``.
 _MAZE_ROW = (*_RFK, "cap_eta:1.0", "cap_eta_down:0.5", "initial_cap:0.0")
 
 #: The shipped betting row's training settings (linear lr decay, 10 epochs), for arms that change its cap step.

@@ -78,6 +78,14 @@ CappedGuardedMaze-v0:
   vf_coef: 1.0
   minibatch_sampling: "replacement"
   target_kl: 0.02
+  # An entropy penalty of 0.02 from 700k, for a run whose batch CVaR has reached -20 (off the guard route; study arm
+  # rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20, benchmarks/study_findings.md, twelfth and thirteenth sessions).
+  # Reference guard, 6 seeds: -6.26, 6/6 guard-avoiding (-7.48 without it: the penalty removes most single-update
+  # dips of the final policies); paper guard, 5 seeds: -9.25, 5/5 (-8.76 without it). A penalty from 700k for every
+  # run locks one still on the guard route there (paper seed 4); one from the first batch at -20 sharpens some runs
+  # so early that they drift back onto the guard route later (reference seed 2).
+  ent_coef_cvar_schedule: {-20: -0.02}
+  ent_coef_cvar_start: 700000
 
 CappedGuardedMazeDiscrete-v0:
   n_timesteps: !!float 1e5

@@ -9,6 +9,7 @@ import yaml
 from zoo_cli import SMALL, run, train_args
 
 from benchmarks.run_grid import yaml_rows
+from sb3_cvar import MaskableCappedPPO
 
 pytestmark = pytest.mark.slow
 
@@ -189,3 +190,15 @@ def test_masked_baselines_load_through_the_zoos_algos(masked_runs: dict[str, Pat
     )
     args = [str(arg) for algo, run_dir in masked_runs.items() for arg in (algo, run_dir / f"{MASKED_ENV}.zip")]
     assert run(["-c", code, *args], tmp_path).stdout.split()[-len(MASKED) :] == list(MASKED.values())
+
+
+def test_maskable_capped_ppo_maze_row_carries_its_per_run_entropy_penalty(tmp_path: Path) -> None:
+    # The continuous maze's shipped row: the entropy penalty keyed on the batch CVaR reaches config.yml and the model.
+    run(train_args("maskable_capped_ppo", "CappedGuardedMaze-v0", 256, SMALL), tmp_path)
+    (run_dir,) = (tmp_path / "logs" / "maskable_capped_ppo").iterdir()
+    with open(run_dir / "CappedGuardedMaze-v0" / "config.yml") as file:
+        config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
+    row = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
+    assert config["ent_coef_cvar_schedule"] == row["ent_coef_cvar_schedule"] == {-20: -0.02}
+    model = MaskableCappedPPO.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
+    assert model.ent_coef_cvar_schedule == {-20.0: -0.02} and model.ent_coef_cvar_level is None  # 256 steps: no level
