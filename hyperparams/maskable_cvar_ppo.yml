@@ -62,6 +62,12 @@ CappedGuardedMaze-v0:
   vf_coef: 1.0
   minibatch_sampling: "replacement"
   target_kl: 0.02
+  # Return Capping's entropy penalty (its CappedGuardedMaze-v0 row in maskable_capped_ppo.yml), so both train alike: 0.02 from
+  # 700k, for a run whose batch CVaR has reached -20 (study arm rfk_sharpen_0.02_after_cvar_-20,
+  # benchmarks/study_findings.md, thirteenth session). Over seeds 0-2: paper guard -11.99 (-13.86 without it),
+  # reference guard -11.75 (-15.65 without it).
+  ent_coef_cvar_schedule: {-20: -0.02}
+  ent_coef_cvar_start: 700000
 
 CappedGuardedMazeDiscrete-v0:
   n_timesteps: !!float 2e5

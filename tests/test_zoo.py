@@ -9,7 +9,7 @@ import yaml
 from zoo_cli import SMALL, run, train_args
 
 from benchmarks.run_grid import yaml_rows
-from sb3_cvar import MaskableCappedPPO
+from sb3_cvar import MaskableCappedPPO, MaskableCVaRPPO
 
 pytestmark = pytest.mark.slow
 
@@ -192,13 +192,18 @@ def test_masked_baselines_load_through_the_zoos_algos(masked_runs: dict[str, Pat
     assert run(["-c", code, *args], tmp_path).stdout.split()[-len(MASKED) :] == list(MASKED.values())
 
 
-def test_maskable_capped_ppo_maze_row_carries_its_per_run_entropy_penalty(tmp_path: Path) -> None:
-    # The continuous maze's shipped row: the entropy penalty keyed on the batch CVaR reaches config.yml and the model.
-    run(train_args("maskable_capped_ppo", "CappedGuardedMaze-v0", 256, SMALL), tmp_path)
-    (run_dir,) = (tmp_path / "logs" / "maskable_capped_ppo").iterdir()
+@pytest.mark.parametrize(
+    ("algo", "algo_class"), [("maskable_capped_ppo", MaskableCappedPPO), ("maskable_cvar_ppo", MaskableCVaRPPO)]
+)
+def test_masked_maze_rows_carry_their_per_run_entropy_penalty(algo: str, algo_class: type, tmp_path: Path) -> None:
+    # The continuous maze's shipped rows: the entropy penalty keyed on the batch CVaR reaches config.yml and the model.
+    run(train_args(algo, "CappedGuardedMaze-v0", 256, SMALL), tmp_path)
+    (run_dir,) = (tmp_path / "logs" / algo).iterdir()
     with open(run_dir / "CappedGuardedMaze-v0" / "config.yml") as file:
         config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
-    row = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
+    row = yaml_rows(algo)["CappedGuardedMaze-v0"]
     assert config["ent_coef_cvar_schedule"] == row["ent_coef_cvar_schedule"] == {-20: -0.02}
-    model = MaskableCappedPPO.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
-    assert model.ent_coef_cvar_schedule == {-20.0: -0.02} and model.ent_coef_cvar_level is None  # 256 steps: no level
+    assert config["ent_coef_cvar_start"] == row["ent_coef_cvar_start"] == 700000
+    model = algo_class.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
+    assert model.ent_coef_cvar_schedule == {-20.0: -0.02} and model.ent_coef_cvar_start == 700000
+    assert model.ent_coef_cvar_level is None  # 256 steps: no level reached
