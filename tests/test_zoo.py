@@ -206,4 +206,6 @@ def test_masked_maze_rows_carry_their_per_run_entropy_penalty(algo: str, algo_cl
     assert config["ent_coef_cvar_start"] == row["ent_coef_cvar_start"] == 700000
     model = algo_class.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
     assert model.ent_coef_cvar_schedule == {-20.0: -0.02} and model.ent_coef_cvar_start == 700000
-    assert model.ent_coef_cvar_level is None  # 256 steps: no level reached
+    # Two updates of an unseeded, untrained policy: a batch reached -20 in one CI run and not in others, so the run's
+    # level is either none or the row's only one.
+    assert model.ent_coef_cvar_level in (None, -20.0)
