@@ -81,7 +81,7 @@ def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
             ax.axhline(optimum, color="k", linestyle="--", linewidth=1, label=f"exact optimum {optimum:.3g}")
         ax.set_xlabel("env steps")
         ax.set_ylabel(f"CVaR$_{{{alpha:g}}}$ of the update's episodes")
-        ax.set_title(f"{env}: {title} (mean ± 95% CI)")
+        ax.set_title(f"{env}: {title}\n(mean ± 95% CI over seeds)", fontsize=10)  # two lines: long titles fit
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()
