@@ -151,6 +151,7 @@ batch CVaR) and ``study.md``, after every finished run; without it the table is 
 from __future__ import annotations
 
 import argparse
+import inspect
 import math
 import shutil
 import sys
@@ -166,7 +167,7 @@ from benchmarks.logs import RunLogs, discover
 from benchmarks.metrics import RUN_KEY, collect, merge_rows, read_committed, t_interval
 from benchmarks.run_grid import DEFAULT_RUNS_DIR, REPO_ROOT, Run, is_done, run_one, yaml_rows
 from benchmarks.stats import ENV_ALPHA, route_threshold
-from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS
+from sb3_cvar.common.training import TrainingOptionsMixin
 
 __all__ = [
     "ARMS",
@@ -215,13 +216,14 @@ _BET_EP10 = ("cap_eta:1.0", *_BET_TRAINING)
 #: The algorithms with :mod:`sb3_cvar.common.training`'s options (the arms set them).
 TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
 #: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
+#: Every option of :class:`TrainingOptionsMixin` is there at its constructor default (the schedules too), so an option
+#: added to the mixin is reset for every arm without a change here: no arm inherits a shipped row's setting.
 _IMPLICIT = {
-    **TRAINING_OPTION_DEFAULTS,
-    # The schedule options are off unless an arm sets them (a shipped row's schedule is not inherited).
-    "n_steps_schedule": None,
-    "ent_coef_schedule": None,
-    "ent_coef_cvar_schedule": None,
-    "ent_coef_cvar_start": 0,
+    **{
+        name: parameter.default
+        for name, parameter in inspect.signature(TrainingOptionsMixin.__init__).parameters.items()
+        if parameter.default is not inspect.Parameter.empty
+    },
     "vf_coef": 0.5,
     "target_kl": None,
 }
