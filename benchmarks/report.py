@@ -138,7 +138,19 @@ def write_results_md(
         "steps over the run's own CPU time (user + system, from `wait4`), its speed on a core of its own (recorded",
         "for runs finished since 2026-12-13 only).",
         "",
-        "## Final CVaR per (env, algorithm, minimum cap)",
+    ]
+    evaluation = path.parent / "results" / "evaluation.md"
+    lines += ["## Headline: fresh-seed evaluation blocks", ""]
+    if evaluation.is_file():  # python -m benchmarks.evaluate collect: the only numbers this package claims
+        lines += [line for line in evaluation.read_text().splitlines()[1:] if not line.startswith("<!--")][1:]
+    else:
+        lines.append("No block has been run yet (`python -m benchmarks.evaluate run --rows ...`).")
+    lines += [
+        "",
+        "## Selection runs: final CVaR per (env, algorithm, minimum cap)",
+        "",
+        "The runs below (seeds 0-5 and the study's seeds) are the ones the shipped rows were chosen on: the study's",
+        "record, not a measure of what a new seed will give. The headline above is.",
         "",
     ]
     if agg.empty:

@@ -102,19 +102,22 @@ class Run:
         """
         return runs_dir / self.env / self.algo / self.variant / f"seed_{self.seed}"
 
-    def command(self, runs_dir: Path, n_timesteps: int | None = None, extra_params: Sequence[str] = ()) -> list[str]:
+    def command(
+        self, runs_dir: Path, n_timesteps: int | None = None, extra_params: Sequence[str] = (), eval_freq: int = -1
+    ) -> list[str]:
         """
         The RL Zoo command line of the run.
 
         :param runs_dir: Root of all runs.
         :param n_timesteps: Override of the YAML's ``n_timesteps`` (``-n``), e.g. for smoke tests.
         :param extra_params: Further ``-params key:value`` items.
+        :param eval_freq: RL Zoo's ``--eval-freq`` (``-1``: no evaluation during training, the grid's default).
         """
         cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", self.algo, "--env", self.env, "--seed", str(self.seed)]
         folder = self.directory(runs_dir)
         if folder.is_relative_to(REPO_ROOT):  # runs start in the repository root: keep command.txt portable
             folder = folder.relative_to(REPO_ROOT)
-        cmd += ["-f", str(folder), "--eval-freq", "-1", "--vec-env", "dummy", "--num-threads", "1"]
+        cmd += ["-f", str(folder), "--eval-freq", str(eval_freq), "--vec-env", "dummy", "--num-threads", "1"]
         if n_timesteps is not None:
             cmd += ["-n", str(n_timesteps)]
         if self.env_kwargs:
@@ -205,7 +208,9 @@ def is_done(run: Run, runs_dir: Path) -> bool:
         return False
 
 
-def run_one(run: Run, runs_dir: Path, n_timesteps: int | None = None, extra_params: Sequence[str] = ()) -> dict:
+def run_one(
+    run: Run, runs_dir: Path, n_timesteps: int | None = None, extra_params: Sequence[str] = (), eval_freq: int = -1
+) -> dict:
     """
     Train one run from scratch (deleting any unfinished attempt) and write its ``done.json`` if it succeeds.
 
@@ -213,6 +218,7 @@ def run_one(run: Run, runs_dir: Path, n_timesteps: int | None = None, extra_para
     :param runs_dir: Root of all runs.
     :param n_timesteps: Override of the YAML's ``n_timesteps``.
     :param extra_params: Further ``-params key:value`` items.
+    :param eval_freq: RL Zoo's ``--eval-freq`` (``-1``: none).
     :return: The marker's content (``returncode`` non-zero on failure; then ``failed.json`` is written instead), or
         ``{"skipped": ...}`` if another grid process is running this very run (``{run folder}.lock``).
     """
@@ -225,7 +231,7 @@ def run_one(run: Run, runs_dir: Path, n_timesteps: int | None = None, extra_para
         # as to do (two grids over overlapping runs), and training would delete its results.
         if is_done(run, runs_dir):
             return {"returncode": None, "wall_time_s": 0.0, "skipped": "finished by another grid process"}
-        return _train(run, directory, runs_dir, n_timesteps, extra_params)
+        return _train(run, directory, runs_dir, n_timesteps, extra_params, eval_freq)
     finally:
         lock.unlink(missing_ok=True)
 
@@ -252,11 +258,13 @@ def _acquire_lock(directory: Path) -> Path | None:
     return None
 
 
-def _train(run: Run, directory: Path, runs_dir: Path, n_timesteps: int | None, extra_params: Sequence[str]) -> dict:
+def _train(
+    run: Run, directory: Path, runs_dir: Path, n_timesteps: int | None, extra_params: Sequence[str], eval_freq: int = -1
+) -> dict:
     if directory.exists():
         shutil.rmtree(directory)  # an interrupted attempt: the zoo would otherwise start a second run id beside it
     directory.mkdir(parents=True)
-    cmd = run.command(runs_dir, n_timesteps, extra_params)
+    cmd = run.command(runs_dir, n_timesteps, extra_params, eval_freq)
     # One torch/BLAS thread per process: the grid runs one process per core.
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     start = time.time()

@@ -18,7 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_normalize
 
-from sb3_cvar.common.evaluation import evaluate_returns
+from sb3_cvar.common.evaluation import evaluate_returns, evaluation_seed, isolated_rng
 from sb3_cvar.common.risk import check_alpha, cvar, var
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
@@ -162,7 +162,8 @@ class CVaREvalCallback(BaseCallback):
 
     def _init_callback(self) -> None:
         if not isinstance(self.eval_env, VecEnv):
-            self.eval_env = self._build_eval_env()
+            with isolated_rng():  # building envs must not move the training run's random streams either
+                self.eval_env = self._build_eval_env()
         seed = self.seed if self.seed is not None else (None if self.model.seed is None else self.model.seed + 10_000)
         if seed is not None:
             self.eval_env.seed(seed)
@@ -201,10 +202,12 @@ class CVaREvalCallback(BaseCallback):
         if unwrap_vec_normalize(self.eval_env) is not None:
             sync_envs_normalization(self.training_env, self.eval_env)
         what = f"CVaREvalCallback at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)"
-        returns, lengths = evaluate_returns(
-            self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
-            self.episode_step_limit, what, "CVaREvalCallback's episode_step_limit",
-        )  # fmt: skip
+        # On its own random streams: the training run with this callback is the run without it.
+        with isolated_rng(evaluation_seed(self.model, self.num_timesteps)):
+            returns, lengths = evaluate_returns(
+                self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
+                self.episode_step_limit, what, "CVaREvalCallback's episode_step_limit",
+            )  # fmt: skip
         values = {"eval/mean": float(np.mean(returns))}
         cvars = [cvar(returns, alpha) for alpha in self.alphas]
         vars_ = [var(returns, alpha) for alpha in self.alphas]

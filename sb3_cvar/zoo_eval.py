@@ -30,7 +30,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
-from sb3_cvar.common.evaluation import evaluate_returns
+from sb3_cvar.common.evaluation import evaluate_returns, evaluation_seed, isolated_rng
 from sb3_cvar.common.risk import check_alpha, cvar, var
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
@@ -178,10 +178,12 @@ class CVaRBestModelEvalCallback(EvalCallback):
                     "Training and eval env are not wrapped the same way (CVaRBestModelEvalCallback syncs VecNormalize)"
                 ) from error
         what = f"RL Zoo's CVaR evaluation at num_timesteps={self.num_timesteps} ({self.n_eval_episodes} episodes)"
-        returns, lengths = evaluate_returns(
-            self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
-            self.episode_step_limit, what, "CVaRBestModelEvalCallback's episode_step_limit",
-        )  # fmt: skip
+        # On its own random streams: the training run with this callback is the run without it.
+        with isolated_rng(evaluation_seed(self.model, self.num_timesteps)):
+            returns, lengths = evaluate_returns(
+                self.model, self.eval_env, self.n_eval_episodes, self.deterministic,
+                self.episode_step_limit, what, "CVaRBestModelEvalCallback's episode_step_limit",
+            )  # fmt: skip
         cvar_value, var_value, mean = cvar(returns, self.alpha), var(returns, self.alpha), float(np.mean(returns))
         self.evaluations_timesteps.append(self.num_timesteps)
         self.evaluations_results.append(returns.tolist())

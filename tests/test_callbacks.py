@@ -191,3 +191,37 @@ def test_usable_from_rl_zoo_yaml_callback(tmp_path: Path) -> None:
     np.testing.assert_array_equal(data["timesteps"], [1000, 2000, 3000])
     assert data["returns"].shape == (3, 40)
     np.testing.assert_allclose(data["cvar"][:, 1], [sb3_cvar.cvar(r, 0.2) for r in data["returns"]])
+
+
+@pytest.mark.parametrize("make_callback", ["cvar_eval", "zoo_best_model"])
+def test_stochastic_evaluation_leaves_the_training_run_unchanged(make_callback: str, tmp_path: Path) -> None:
+    # A stochastic evaluation samples actions from torch's global generator. Run plainly it shifts every later rollout,
+    # so a run with the callback would be another run than the one without it; the callbacks evaluate on their own
+    # random streams. The betting game: random actions give different wealth paths, so a shifted stream shows.
+    from sb3_cvar import CappedPPO
+    from sb3_cvar.zoo_eval import CVaRBestModelEvalCallback
+
+    def train(with_callback: bool) -> tuple[np.ndarray, list[float]]:
+        env = make_vec_env("CappedBetting-v0", n_envs=2, seed=3)
+        model = CappedPPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, seed=3, cvar_alpha=0.2,
+                          min_cap=0.0, policy_kwargs={"net_arch": [8]})  # fmt: skip
+        callback = None
+        if with_callback and make_callback == "cvar_eval":
+            callback = CVaREvalCallback("CappedBetting-v0", eval_freq=64, n_eval_episodes=20, n_eval_envs=2, verbose=0)
+        elif with_callback:
+            eval_env = make_vec_env("CappedBetting-v0", n_envs=2, seed=99)
+            callback = CVaRBestModelEvalCallback(eval_env, eval_freq=16, n_eval_episodes=20,
+                                                 best_model_save_path=str(tmp_path), verbose=0)  # fmt: skip
+        caps: list[float] = []
+        for _ in range(3):  # 3 x 64 steps, an evaluation inside each
+            model.learn(64, callback=callback, reset_num_timesteps=False)
+            caps.append(model.cap)
+        if with_callback:
+            assert callback.n_calls > 0
+        params = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+        return params, caps
+
+    plain_params, plain_caps = train(False)
+    params, caps = train(True)
+    assert caps == plain_caps
+    np.testing.assert_array_equal(params, plain_params)

@@ -5,16 +5,56 @@ Shared by :class:`sb3_cvar.callbacks.CVaREvalCallback` and the minimum-cap estim
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+import torch as th
 from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from sb3_cvar.common.wrappers import EpisodeStepLimitVecEnv
 
-__all__ = ["evaluate_returns"]
+__all__ = ["evaluate_returns", "evaluation_seed", "isolated_rng"]
+
+
+@contextlib.contextmanager
+def isolated_rng(seed: int | None = None) -> Iterator[None]:
+    """
+    Run a block on its own random streams: the global torch (CPU and CUDA) and NumPy states are saved on entry and
+    restored on exit, so what the block samples leaves the caller's streams where they were.
+
+    An evaluation during training samples actions from the stochastic policy through torch's global generator; run
+    plainly, it shifts every later rollout of the training run, so a run with an evaluation callback would not be the
+    run without it (the training path is sensitive to each draw). Inside this block it is.
+
+    :param seed: Seed of torch's and NumPy's global generators inside the block (``None``: they continue from the
+        caller's state, and the block is only isolated, not reproducible on its own).
+    """
+    numpy_state = np.random.get_state()
+    devices = list(range(th.cuda.device_count())) if th.cuda.is_initialized() else []
+    with th.random.fork_rng(devices=devices):
+        try:
+            if seed is not None:
+                th.manual_seed(seed)
+                np.random.seed(seed % 2**32)
+            yield
+        finally:
+            np.random.set_state(numpy_state)
+
+
+def evaluation_seed(model: Any, num_timesteps: int) -> int | None:
+    """
+    Seed of the policy's sampling in an evaluation during training: ``model.seed + 10_000 + num_timesteps`` (each
+    evaluation its own stream, reproducible from the run's seed), or ``None`` for an unseeded model.
+
+    :param model: The SB3 model being trained.
+    :param num_timesteps: Env steps trained when the evaluation runs.
+    """
+    seed = getattr(model, "seed", None)
+    return None if seed is None else int(seed) + 10_000 + int(num_timesteps)
 
 
 def evaluate_returns(

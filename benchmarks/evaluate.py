@@ -1,0 +1,476 @@
+"""Fresh-seed evaluation blocks: every shipped row, frozen, run once on seeds no one chose.
+
+The protocol (``benchmarks/evaluation.md``): screening, studies and arm selection use seeds below 1000 only. A row
+to report is *frozen* (its YAML committed) and run once on a *block*: 10 consecutive seeds starting at a multiple of
+1000 that this row has not used (1000-1009, then 2000-2009 for a revised row, ...). Every run of a block is reported;
+none is dropped, rerun or replaced. The headline numbers come from each row's latest block.
+
+Commands::
+
+    python -m benchmarks.evaluate run --rows discrete_maze_masked vehicle_masked   # next unused block, resumably
+    python -m benchmarks.evaluate run --rows discrete_maze_masked --block 2000
+    python -m benchmarks.evaluate collect     # results/evaluation.csv, evaluation_curves.csv, evaluation.md
+    python -m benchmarks.evaluate list        # the rows, their criteria and the blocks each has used
+
+``run`` records the block in ``results/blocks.json`` before its first run: the row's YAML entry as it was, its
+hash and the commit. Resuming a block whose row has changed since is an error (a revised row takes the next block);
+so is a block below 1000. Runs are ordinary ``benchmarks.run_grid`` runs under ``benchmarks/blocks/``; rows whose
+env has an exact solver (``sb3_cvar.exact``) run with RL Zoo's CVaR evaluation on (its ``best_model.zip``), which
+leaves the training run unchanged (the callbacks evaluate on their own random streams).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.logs import RunLogs
+from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one, yaml_rows
+from benchmarks.stats import ENV_ALPHA, t_interval
+from benchmarks.summary import analyse_run
+
+__all__ = [
+    "BLOCK_SIZE",
+    "ROWS",
+    "EvalRow",
+    "block_seeds",
+    "collect",
+    "main",
+    "next_block",
+    "row_hash",
+    "summarise",
+    "wilson_interval",
+]
+
+BLOCKS_DIR = REPO_ROOT / "benchmarks" / "blocks"
+RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
+MANIFEST = RESULTS_DIR / "blocks.json"
+BLOCK_SIZE = 10
+#: Seeds below this are for selection (screens, studies); blocks start at multiples of it.
+FIRST_BLOCK = 1000
+#: RL Zoo's default ``--eval-freq`` (``rl_zoo3/train.py``), used for rows with an exact solver.
+ZOO_EVAL_FREQ = 25_000
+EXACT_ENVS = ("CappedBetting-v0", "CappedAutonomousVehicle-v0")
+
+_REFERENCE_GUARD = (("penalty_steps", "32"), ("guard_prob", "0.05"), ("fixed_guard_cost", "64.0"))
+
+
+@dataclass(frozen=True)
+class EvalRow:
+    """
+    One row of the evaluation table: an (env, algorithm, env variant) the package ships, and what a seed must reach.
+
+    :param name: The row's name on the command line and in the tables.
+    :param env: Env id.
+    :param algo: RL Zoo algorithm name (its YAML row in ``hyperparams/{algo}.yml`` is what is frozen).
+    :param threshold: A seed succeeds when its last-10-update batch CVaR is at least this.
+    :param criterion: The success criterion in words.
+    :param target: The target on a block (issue 26), in words.
+    :param env_kwargs: RL Zoo ``--env-kwargs`` of the variant.
+    :param min_fraction: Fewest successes per seed of the block for the target.
+    :param min_mean: Lowest mean of the block's last-10 values for the target (``None``: no mean target).
+    """
+
+    name: str
+    env: str
+    algo: str
+    threshold: float
+    criterion: str
+    target: str
+    env_kwargs: tuple[tuple[str, str], ...] = ()
+    min_fraction: float = 0.0
+    min_mean: float | None = None
+
+    def run(self, seed: int) -> Run:
+        """
+        The grid run of one seed.
+
+        :param seed: The seed.
+        """
+        return Run(self.env, self.algo, seed, env_kwargs=self.env_kwargs)
+
+    @property
+    def zoo_eval_freq(self) -> int:
+        """RL Zoo's ``--eval-freq`` for the row's runs: its default where an exact solver scores ``best_model.zip``."""
+        return ZOO_EVAL_FREQ if self.env in EXACT_ENVS else -1
+
+
+def _rows(*rows: EvalRow) -> dict[str, EvalRow]:
+    return {row.name: row for row in rows}
+
+
+_WITHIN_4 = "within 10% of -4"
+#: The rows of the evaluation table (issue 26's targets), Return Capping first, then the baselines its figures use.
+ROWS: dict[str, EvalRow] = _rows(
+    EvalRow("discrete_maze_masked", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4, ">= 9/10",
+            min_fraction=0.9),
+    EvalRow("discrete_maze", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10", min_fraction=0.8),
+    EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
+            min_fraction=0.9),
+    EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
+            "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
+    EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
+            ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9),
+    EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17", "every seed >= 17, mean >= 20.5",
+            (("win_prob", "0.88"),), 1.0, 20.5),
+    EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75", "mean >= 3.75", min_mean=3.75),
+    EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", ">= 9/10, mean >= 240",
+            (("fixed_reset_seed", "4"),), 0.9, 240.0),
+    EvalRow("maze_paper_guard_masked_cvar_ppo", "CappedGuardedMaze-v0", "maskable_cvar_ppo", -20.0,
+            "guard-avoiding (>= -20)", "comparison"),
+    EvalRow("lunar_lander_cvar_ppo", "CappedLunarLander-v0", "cvar_ppo", 200.0, ">= 200", "comparison",
+            (("fixed_reset_seed", "4"),)),
+    EvalRow("lunar_lander_ppo", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", "comparison", (("fixed_reset_seed", "4"),)),
+)  # fmt: skip
+
+
+def block_seeds(block: int, size: int = BLOCK_SIZE) -> list[int]:
+    """
+    The seeds of a block.
+
+    :param block: Its first seed, a multiple of 1000, at least 1000.
+    :param size: Seeds per block (at least 10).
+    :raises ValueError: For a selection seed (below 1000), a block not on a multiple of 1000, or fewer than 10 seeds.
+    """
+    if block < FIRST_BLOCK or block % FIRST_BLOCK != 0:
+        raise ValueError(f"block must be a multiple of {FIRST_BLOCK} and >= {FIRST_BLOCK} (seeds below it are for "
+                         f"selection), got {block!r}")  # fmt: skip
+    if not BLOCK_SIZE <= size < FIRST_BLOCK:
+        raise ValueError(f"size must be in [{BLOCK_SIZE}, {FIRST_BLOCK}), got {size!r}")
+    return list(range(block, block + size))
+
+
+def row_hash(entry: dict) -> str:
+    """
+    Hash of a YAML row (its entry as ``yaml.safe_load`` reads it), key order ignored: what "frozen" means.
+
+    :param entry: The row's mapping.
+    """
+    text = json.dumps(entry, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def read_manifest(path: Path | None = None) -> list[dict]:
+    """
+    The blocks started so far, in order (``[]`` before the first).
+
+    :param path: ``blocks.json`` (default: ``results/blocks.json``).
+    """
+    path = MANIFEST if path is None else path
+    return json.loads(path.read_text())["blocks"] if path.is_file() else []
+
+
+def next_block(row: str, manifest: Sequence[dict]) -> int:
+    """
+    The first block this row has not used.
+
+    :param row: The row's name.
+    :param manifest: The started blocks.
+    """
+    used = {entry["block"] for entry in manifest if entry["row"] == row}
+    block = FIRST_BLOCK
+    while block in used:
+        block += FIRST_BLOCK
+    return block
+
+
+def blocks_dir() -> Path:
+    """Root of the blocks' runs (``BLOCKS_DIR``, read at call time so that tests can move it)."""
+    return BLOCKS_DIR
+
+
+def _git_commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=False)
+    return out.stdout.strip() or "unknown"
+
+
+def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: Path | None = None) -> dict:
+    """
+    The manifest entry of the row's block: a new one for a new block (written to ``blocks.json`` at once), or the
+    existing one to resume, after checking that the row has not changed since it started.
+
+    :param row: The row.
+    :param block: Its first seed; ``None``: the row's next unused block, or its latest one if that is unfinished.
+    :param size: Seeds of a new block.
+    :param path: ``blocks.json`` (default: ``results/blocks.json``).
+    :raises ValueError: For a selection seed, or a block whose YAML row has changed since it started.
+    """
+    path = MANIFEST if path is None else path
+    entry_now = yaml_rows(row.algo).get(row.env)
+    if entry_now is None:
+        raise ValueError(f"{row.name}: hyperparams/{row.algo}.yml has no row for {row.env}")
+    manifest = read_manifest(path)
+    mine = [entry for entry in manifest if entry["row"] == row.name]
+    if block is None and mine and not all(is_done(row.run(seed), blocks_dir()) for seed in mine[-1]["seeds"]):
+        block = mine[-1]["block"]  # resume the unfinished latest block
+    if block is None:
+        block = next_block(row.name, manifest)
+    seeds = block_seeds(block, size)
+    existing = next((entry for entry in mine if entry["block"] == block), None)
+    if existing is not None:
+        if existing["yaml_hash"] != row_hash(entry_now):
+            raise ValueError(
+                f"{row.name}: hyperparams/{row.algo}.yml's {row.env} row has changed since block {block} started "
+                f"(hash {existing['yaml_hash']}, now {row_hash(entry_now)}); a revised row takes the next unused "
+                f"block ({next_block(row.name, manifest)})"
+            )
+        return existing
+    entry = {
+        "row": row.name, "env": row.env, "algo": row.algo, "env_kwargs": dict(row.env_kwargs), "block": block,
+        "seeds": seeds, "yaml_hash": row_hash(entry_now), "yaml_row": entry_now, "commit": _git_commit(),
+        "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "zoo_eval_freq": row.zoo_eval_freq,
+    }  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"blocks": [*manifest, entry]}, indent=1, default=str) + "\n")
+    return entry
+
+
+def _exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float) -> float:
+    """Exact CVaR_α of a saved model's stochastic policy (``sb3_cvar.exact.return_distribution``), NaN if absent."""
+    if row_env not in EXACT_ENVS or not model_path.is_file():
+        return math.nan
+    import sb3_cvar
+    from sb3_cvar.exact import distribution_cvar, return_distribution
+
+    classes = {"capped_ppo": sb3_cvar.CappedPPO, "maskable_capped_ppo": sb3_cvar.MaskableCappedPPO,
+               "cvar_ppo": sb3_cvar.CVaRPPO, "maskable_cvar_ppo": sb3_cvar.MaskableCVaRPPO}  # fmt: skip
+    if algo not in classes:
+        return math.nan
+    model = classes[algo].load(model_path, device="cpu")
+    kwargs = {key: type_value(value) for key, value in env_kwargs.items()}
+    return float(distribution_cvar(return_distribution(row_env, model, **kwargs), alpha))
+
+
+def type_value(value: object) -> object:
+    """An env keyword value as RL Zoo's ``--env-kwargs`` parses it (``"0.88"`` -> 0.88), others unchanged."""
+    if isinstance(value, str):
+        try:
+            return json.loads(value)
+        except json.JSONDecodeError:
+            return value
+    return value
+
+
+def collect(manifest: Sequence[dict], runs_dir: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    One row per run of every started block (unfinished runs with ``status`` ``"not run"``), and the curves.
+
+    :param manifest: The started blocks.
+    :param runs_dir: Root of the blocks' runs (default: ``benchmarks/blocks``).
+    :return: ``(evaluation, curves)``.
+    """
+    runs_dir = blocks_dir() if runs_dir is None else runs_dir
+    rows, curves = [], []
+    for entry in manifest:
+        row = ROWS[entry["row"]]
+        alpha = ENV_ALPHA[row.env]
+        for seed in entry["seeds"]:
+            run = row.run(seed)
+            base = {"row": row.name, "env": row.env, "algo": row.algo, "variant": run.variant, "block": entry["block"],
+                    "seed": seed, "yaml_hash": entry["yaml_hash"], "alpha": alpha}  # fmt: skip
+            folder = run.directory(runs_dir)
+            done = json.loads((folder / "done.json").read_text()) if is_done(run, runs_dir) else None
+            analysed = analyse_run(RunLogs(folder, row.env, row.algo, run.variant, seed, done)) if done else None
+            if analysed is None:
+                rows.append({**base, "status": "not run"})
+                continue
+            summary, curve = analysed
+            zoo_dir = RunLogs(folder, row.env, row.algo, run.variant, seed, done).zoo_dir
+            assert zoo_dir is not None
+            kwargs = dict(row.env_kwargs)
+            rows.append({
+                **base, "status": "done", "env_steps": summary["env_steps"],
+                "last10_batch_cvar": summary["last10_batch_cvar"], "final_batch_cvar": summary["final_batch_cvar"],
+                "success": bool(summary["last10_batch_cvar"] >= row.threshold),
+                "exact_cvar_final": _exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
+                "exact_cvar_best_model": _exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha),
+                "optimum": summary["optimum"], "cpu_time_s": done.get("cpu_time_s", math.nan),
+            })  # fmt: skip
+            curves.append(curve.assign(row=row.name, block=entry["block"])[["row", "block", "seed", "update",
+                                                                            "env_steps", "batch_cvar"]])
+    evaluation = pd.DataFrame(rows)
+    curve_frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
+    return evaluation, curve_frame
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """
+    Wilson score interval of a binomial proportion (Wilson 1927), ``(nan, nan)`` for ``n == 0``.
+
+    :param successes: Successes.
+    :param n: Trials.
+    :param confidence: Coverage.
+    """
+    if n == 0:
+        return math.nan, math.nan
+    from scipy import stats
+
+    z = float(stats.norm.ppf(0.5 + confidence / 2))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFrame:
+    """
+    The headline table: per row, its latest block's success fraction (Wilson 95%), mean (t 95%), per-seed values,
+    whether the target is met, and every block the row has used.
+
+    :param evaluation: :func:`collect`'s per-run table.
+    :param manifest: The started blocks.
+    """
+    out = []
+    for name, row in ROWS.items():
+        blocks = [entry["block"] for entry in manifest if entry["row"] == name]
+        if not blocks:
+            continue
+        latest = evaluation[(evaluation["row"] == name) & (evaluation["block"] == blocks[-1])]
+        done = latest[latest["status"] == "done"]
+        values = done["last10_batch_cvar"].to_numpy(dtype=float)
+        successes, n = int(done["success"].sum()), len(done)
+        low, high = wilson_interval(successes, n)
+        mean, half = t_interval(values)
+        met = n == len(latest) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
+        if row.min_mean is not None:
+            met = met and mean >= row.min_mean
+        out.append({
+            "row": name, "env": row.env, "algo": row.algo, "variant": row.run(0).variant, "block": blocks[-1],
+            "runs_done": f"{n}/{len(latest)}", "criterion": row.criterion, "successes": successes, "n": n,
+            "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
+            "mean_ci95": half, "per_seed": " ".join(f"{v:.2f}" for v in values), "target": row.target,
+            "target_met": ("yes" if met else "no") if n == len(latest) else "(block unfinished)",
+            "exact_final_mean": float(np.nanmean(done["exact_cvar_final"])) if done["exact_cvar_final"].notna().any()
+            else math.nan,
+            "exact_best_model_mean": float(np.nanmean(done["exact_cvar_best_model"]))
+            if done["exact_cvar_best_model"].notna().any() else math.nan,
+            "blocks_used": " ".join(str(block) for block in blocks),
+        })  # fmt: skip
+    return pd.DataFrame(out)
+
+
+def headline_markdown(table: pd.DataFrame) -> list[str]:
+    """
+    The headline table as Markdown lines (for ``results/evaluation.md`` and ``RESULTS.md``).
+
+    :param table: :func:`summarise`'s table.
+    """
+    lines = [
+        "Each row's latest fresh-seed block (`python -m benchmarks.evaluate`; protocol: `benchmarks/evaluation.md`).",
+        "Value per seed: the mean of the last 10 updates' batch CVaR. *Seeds meeting it*: successes / runs with a",
+        "95% Wilson interval; *mean*: ± the half-width of a 95% Student-t interval. *Exact*: the exact CVaR_α of the",
+        "final policy and of RL Zoo's `best_model.zip` (stochastic policies, `sb3_cvar.exact`), where the env has a",
+        "solver. Every run of a block is listed; *blocks used* shows every block the row has had.",
+        "",
+        "| row | env | algorithm | variant | block | criterion | seeds meeting it | 95% interval | mean | per seed | "
+        "exact final / best model | target | met | blocks used |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.itertuples():
+        interval = f"{r.wilson_low:.2f}-{r.wilson_high:.2f}" if math.isfinite(r.wilson_low) else ""
+        mean = f"{r.mean:.2f} ± {r.mean_ci95:.2f}" if math.isfinite(r.mean_ci95) else (
+            f"{r.mean:.2f}" if math.isfinite(r.mean) else "")  # fmt: skip
+        exact = (f"{r.exact_final_mean:.2f} / {r.exact_best_model_mean:.2f}"
+                 if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
+        lines.append(
+            f"| {r.row} | {r.env} | {r.algo} | {r.variant} | {r.block} ({r.runs_done} run) | {r.criterion} | "
+            f"{r.successes}/{r.n} | {interval} | {mean} | {r.per_seed} | {exact} | {r.target} | {r.target_met} | "
+            f"{r.blocks_used} |"
+        )
+    return lines
+
+
+def _run(args: argparse.Namespace) -> int:
+    unknown = [name for name in args.rows if name not in ROWS]
+    if unknown:
+        raise SystemExit(f"unknown rows {unknown}; known: {sorted(ROWS)}")
+    todo: list[tuple[EvalRow, Run]] = []
+    for name in args.rows:
+        row = ROWS[name]
+        entry = start_block(row, args.block, args.size)
+        runs = [row.run(seed) for seed in entry["seeds"]]
+        print(f"{name}: block {entry['block']} (seeds {entry['seeds'][0]}-{entry['seeds'][-1]}, row {entry['yaml_hash']})")
+        todo += [(row, run) for run in runs if not is_done(run, blocks_dir())]
+    # Seed by seed across rows, so that a stopped session leaves every row part-way rather than one row untouched.
+    todo.sort(key=lambda item: item[1].seed)
+    print(f"{len(todo)} runs to do with {args.workers} workers", flush=True)
+    failures = 0
+    with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
+        futures = {
+            pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): (row, run)
+            for row, run in todo
+        }
+        for future in as_completed(futures):
+            row, run = futures[future]
+            record = future.result()
+            status = "skipped" if record.get("skipped") else ("ok" if record["returncode"] == 0 else "FAILED")
+            failures += status == "FAILED"
+            print(f"{row.name} seed {run.seed}: {status} in {record['wall_time_s']:.0f}s", flush=True)
+    return 1 if failures else 0
+
+
+def write_outputs(results_dir: Path | None = None) -> pd.DataFrame:
+    """
+    Collect every started block and write ``evaluation.csv``, ``evaluation_curves.csv`` and ``evaluation.md``.
+
+    :param results_dir: Folder of the committed results (default: ``benchmarks/results``).
+    :return: The headline table.
+    """
+    results_dir = RESULTS_DIR if results_dir is None else results_dir
+    manifest = read_manifest(results_dir / "blocks.json")
+    evaluation, curves = collect(manifest)
+    evaluation.to_csv(results_dir / "evaluation.csv", index=False)
+    curves.to_csv(results_dir / "evaluation_curves.csv", index=False, float_format="%.4f")
+    table = summarise(evaluation, manifest)
+    lines = ["# Fresh-seed evaluation blocks", "", "<!-- Generated by `python -m benchmarks.evaluate collect`. -->", ""]
+    (results_dir / "evaluation.md").write_text("\n".join([*lines, *headline_markdown(table), ""]))
+    return table
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    Command-line entry point (see the module docstring).
+
+    :param argv: Arguments (``sys.argv[1:]`` when ``None``).
+    """
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run (or resume) blocks of the given rows")
+    run.add_argument("--rows", nargs="+", required=True, help=f"rows: {', '.join(ROWS)}")
+    run.add_argument("--block", type=int, default=None, help="first seed of the block (default: the next unused)")
+    run.add_argument("--size", type=int, default=BLOCK_SIZE, help="seeds of a new block")
+    run.add_argument("--workers", type=int, default=2, help="parallel training processes (one per core)")
+    run.add_argument("-n", "--n-timesteps", type=int, default=None, help=argparse.SUPPRESS)  # smoke tests only
+    commands.add_parser("collect", help="write results/evaluation.csv, evaluation_curves.csv and evaluation.md")
+    commands.add_parser("list", help="the rows and the blocks each has used")
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        return _run(args)
+    if args.command == "collect":
+        print("\n".join(headline_markdown(write_outputs())))
+        return 0
+    manifest = read_manifest()
+    for name, row in ROWS.items():
+        used = [str(entry["block"]) for entry in manifest if entry["row"] == name]
+        print(f"{name}: {row.env} {row.algo} {row.run(0).variant}; {row.criterion}; target {row.target}; "
+              f"blocks {', '.join(used) or 'none'}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,123 @@
+"""benchmarks.evaluate: fresh-seed blocks (selection seeds refused, rows frozen per block), the headline statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+# benchmarks/ is a folder of the repository, not of the installed package (pyproject has no pytest pythonpath).
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from benchmarks import evaluate
+
+
+@pytest.mark.parametrize(
+    ("successes", "n", "expected"),
+    # Independent values: the Wilson score interval, z = 1.959964, computed by hand from its closed form.
+    [(9, 10, (0.5958, 0.9821)), (0, 10, (0.0, 0.2775)), (10, 10, (0.7225, 1.0)), (3, 10, (0.1078, 0.6032))],
+)
+def test_wilson_interval_matches_known_values(successes: int, n: int, expected: tuple[float, float]) -> None:
+    low, high = evaluate.wilson_interval(successes, n)
+    assert low == pytest.approx(expected[0], abs=1e-4)
+    assert high == pytest.approx(expected[1], abs=1e-4)
+    assert all(math.isnan(v) for v in evaluate.wilson_interval(0, 0))
+
+
+def test_blocks_start_at_multiples_of_1000_and_never_on_selection_seeds() -> None:
+    assert evaluate.block_seeds(2000) == list(range(2000, 2010))
+    assert evaluate.block_seeds(1000, 12) == list(range(1000, 1012))
+    for bad in (0, 999, 1500):
+        with pytest.raises(ValueError, match="block must be a multiple of 1000"):
+            evaluate.block_seeds(bad)
+    with pytest.raises(ValueError, match="size must be in"):
+        evaluate.block_seeds(1000, 5)
+
+
+def test_row_hash_ignores_key_order_and_sees_every_value() -> None:
+    assert evaluate.row_hash({"a": 1, "b": [1, 2]}) == evaluate.row_hash({"b": [1, 2], "a": 1})
+    assert evaluate.row_hash({"a": 1, "b": [1, 2]}) != evaluate.row_hash({"a": 1, "b": [1, 3]})
+
+
+def test_a_block_freezes_its_row(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    row = evaluate.ROWS["discrete_maze_masked"]
+    yaml_row = {"cap_eta": 1.0, "n_timesteps": 100000}
+    monkeypatch.setattr(evaluate, "yaml_rows", lambda algo: {row.env: dict(yaml_row)})
+    monkeypatch.setattr(evaluate, "BLOCKS_DIR", tmp_path / "blocks")
+    manifest = tmp_path / "blocks.json"
+    entry = evaluate.start_block(row, None, path=manifest)
+    assert entry["block"] == 1000 and entry["seeds"] == list(range(1000, 1010))
+    assert json.loads(manifest.read_text())["blocks"][0]["yaml_row"] == yaml_row
+    # Unfinished: asking again resumes the same block, with the same row.
+    assert evaluate.start_block(row, None, path=manifest)["block"] == 1000
+    # The row changes: resuming its block is refused, and the error names the next block.
+    yaml_row["cap_eta"] = 0.2
+    with pytest.raises(ValueError, match=r"has changed since block 1000 started.*next unused block \(2000\)"):
+        evaluate.start_block(row, 1000, path=manifest)
+    with pytest.raises(ValueError, match="has changed since block 1000"):
+        evaluate.start_block(row, None, path=manifest)  # the unfinished latest block is the one resumed
+    # The revised row on its own block; the manifest keeps both.
+    assert evaluate.start_block(row, 2000, path=manifest)["block"] == 2000
+    assert [e["block"] for e in evaluate.read_manifest(manifest)] == [1000, 2000]
+    assert evaluate.next_block(row.name, evaluate.read_manifest(manifest)) == 3000
+    with pytest.raises(ValueError, match="seeds below it are for selection"):
+        evaluate.start_block(row, 0, path=manifest)
+
+
+def _evaluation(row: str, values: list[float], block: int = 1000, not_run: int = 0) -> pd.DataFrame:
+    threshold = evaluate.ROWS[row].threshold
+    done = [{"row": row, "block": block, "seed": block + i, "status": "done", "last10_batch_cvar": v,
+             "success": v >= threshold, "exact_cvar_final": np.nan, "exact_cvar_best_model": np.nan}
+            for i, v in enumerate(values)]  # fmt: skip
+    missing = [{"row": row, "block": block, "seed": block + len(values) + i, "status": "not run"} for i in range(not_run)]
+    return pd.DataFrame(done + missing)
+
+
+def test_headline_uses_the_latest_block_and_the_rows_target() -> None:
+    manifest = [{"row": "discrete_maze_masked", "block": 1000}, {"row": "discrete_maze_masked", "block": 2000}]
+    old = _evaluation("discrete_maze_masked", [-40.0] * 10)
+    new = _evaluation("discrete_maze_masked", [-4.0] * 9 + [-38.0], block=2000)
+    table = evaluate.summarise(pd.concat([old, new]), manifest)
+    (row,) = table.itertuples()
+    assert (row.block, row.successes, row.n, row.target_met, row.blocks_used) == (2000, 9, 10, "yes", "1000 2000")
+    assert row.mean == pytest.approx(np.mean([-4.0] * 9 + [-38.0]))
+    assert (row.wilson_low, row.wilson_high) == pytest.approx((0.5958, 0.9821), abs=1e-4)
+    eight = _evaluation("discrete_maze_masked", [-4.0] * 8 + [-38.0] * 2)
+    assert evaluate.summarise(eight, manifest[:1]).target_met[0] == "no"
+    unfinished = _evaluation("discrete_maze_masked", [-4.0] * 9, not_run=1)
+    summary = evaluate.summarise(unfinished, manifest[:1])
+    assert summary.target_met[0] == "(block unfinished)" and summary.runs_done[0] == "9/10"
+
+
+def test_a_mean_target_is_checked_beside_the_fraction() -> None:
+    manifest = [{"row": "betting_088", "block": 1000}]
+    every_seed_above_17 = [20.0] * 10  # all >= 17, but the mean is below 20.5
+    assert evaluate.summarise(_evaluation("betting_088", every_seed_above_17), manifest).target_met[0] == "no"
+    assert evaluate.summarise(_evaluation("betting_088", [21.0] * 10), manifest).target_met[0] == "yes"
+    one_below_17 = [21.5] * 9 + [16.0]
+    assert evaluate.summarise(_evaluation("betting_088", one_below_17), manifest).target_met[0] == "no"
+
+
+def test_every_row_names_a_shipped_yaml_row() -> None:
+    for row in evaluate.ROWS.values():
+        assert row.env in evaluate.yaml_rows(row.algo), f"{row.name}: hyperparams/{row.algo}.yml has no {row.env}"
+
+
+@pytest.mark.slow
+def test_a_short_block_runs_resumably_and_is_collected(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Ten 2,000-step discrete-maze runs through the command line a user types, then the tables.
+    monkeypatch.setattr(evaluate, "BLOCKS_DIR", tmp_path / "blocks")
+    monkeypatch.setattr(evaluate, "MANIFEST", tmp_path / "results" / "blocks.json")
+    assert evaluate.main(["run", "--rows", "discrete_maze_masked", "-n", "2000", "--workers", "2"]) == 0
+    assert evaluate.main(["run", "--rows", "discrete_maze_masked", "-n", "2000"]) == 0  # all done: nothing to rerun
+    table = evaluate.write_outputs(tmp_path / "results")
+    evaluation = pd.read_csv(tmp_path / "results" / "evaluation.csv")
+    assert list(evaluation["seed"]) == list(range(1000, 1010)) and set(evaluation["status"]) == {"done"}
+    assert (evaluation["env_steps"] == 2000).all()
+    curves = pd.read_csv(tmp_path / "results" / "evaluation_curves.csv")
+    assert len(curves) == 10 * 2  # 2 updates of 1,000 steps per run
+    assert table.runs_done[0] == "10/10" and "discrete_maze_masked" in (tmp_path / "results" / "evaluation.md").read_text()
