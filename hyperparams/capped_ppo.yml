@@ -93,24 +93,24 @@ CappedGuardedMazeDiscrete-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
+  # Adam's eps 1e-5 (SB3 sets 1e-5 for PPO only when optimizer_kwargs is not given): at the optimum every return is
+  # -4 and the gradients are near 0; with PyTorch's 1e-8 the first deviating episode then moves every weight by a full
+  # step and breaks the policy (benchmarks/study_findings.md, fourteenth session).
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True, eps=1e-5))"
   cvar_alpha: 0.2
   cap_eta: 0.2
   # The minimum cap the paper used against its baselines: conservative.
   # Its other two: -4 (VaR of the optimal guard-avoiding route) and -40 (CVaR of the expected-value policy).
   min_cap: -90.0
-  # Training: the study's winner (benchmarks/results/study.md, arm reference_floor_kl): the paper's reference-code
-  # PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch, smooth-L1 value loss
-  # with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the advantages' std
-  # floored at 1 (raw units) and KL early stopping.
+  # Training: the paper's reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, PyTorch's default initialisation), the advantages' std floored
+  # at 1 (raw units). Results: benchmarks/RESULTS.md.
   reward_scale: 0.00390625
   advantage_normalization: "rollout"
   advantage_std_floor: 1.0
   recompute_advantages: True
   value_loss: "huber"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
-  target_kl: 0.02
 
 CappedLunarLander-v0:
   n_timesteps: !!float 1.5e6

@@ -9,7 +9,7 @@ import yaml
 from zoo_cli import SMALL, run, train_args
 
 from benchmarks.run_grid import yaml_rows
-from sb3_cvar import MaskableCappedPPO, MaskableCVaRPPO
+from sb3_cvar import CappedPPO, MaskableCappedPPO, MaskableCVaRPPO
 
 pytestmark = pytest.mark.slow
 
@@ -209,3 +209,17 @@ def test_masked_maze_rows_carry_their_per_run_entropy_penalty(algo: str, algo_cl
     # Two updates of an unseeded, untrained policy: a batch reached -20 in one CI run and not in others, so the run's
     # level is either none or the row's only one.
     assert model.ent_coef_cvar_level in (None, -20.0)
+
+
+@pytest.mark.parametrize("algo", ["capped_ppo", "maskable_capped_ppo"])
+def test_discrete_maze_rows_train_with_sb3s_adam_eps(algo: str, tmp_path: Path) -> None:
+    # SB3 gives PPO's Adam eps=1e-5 only when policy_kwargs has no optimizer_kwargs; the rows set fused=True, so they
+    # must name eps themselves (PyTorch's 1e-8 turns the near-zero gradients at the maze's optimum into full steps).
+    run(train_args(algo, "CappedGuardedMazeDiscrete-v0", 128, ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"]),
+        tmp_path)  # fmt: skip
+    (run_dir,) = (tmp_path / "logs" / algo).iterdir()
+    cls = {"capped_ppo": CappedPPO, "maskable_capped_ppo": MaskableCappedPPO}[algo]
+    model = cls.load(run_dir / "CappedGuardedMazeDiscrete-v0.zip", device="cpu")
+    (group,) = model.policy.optimizer.param_groups
+    assert group["eps"] == 1e-5 and group["fused"]
+    assert model.cap_eta == 0.2 and model.target_kl is None and model.minibatch_sampling == "permutation"

@@ -1,0 +1,154 @@
+"""Screens: candidate settings ("arms") of a row, on selection seeds (below 1000), before a row is frozen.
+
+An arm is data: a name, the row it modifies, one line of purpose and the RL Zoo ``-params`` it adds to that row.
+Each arm's runs are ordinary ``benchmarks.run_grid`` runs under ``benchmarks/screen/<arm>/`` (not committed); the
+per-run results go to ``results/screens.csv`` and the per-update curves to ``results/screen_curves.csv``, so the
+record of what was tried, and on which seeds, is committed beside the blocks (``benchmarks/evaluation.md``).
+
+Commands::
+
+    python -m benchmarks.screen run ff_eps --seeds 300 301 302      # resumable, one run per core
+    python -m benchmarks.screen collect                             # results/screens.csv, screen_curves.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.evaluate import FIRST_BLOCK, ROWS
+from benchmarks.run_grid import REPO_ROOT, is_done, run_one
+from benchmarks.summary import collect as collect_runs
+
+__all__ = ["ARMS", "Arm", "collect", "main"]
+
+SCREEN_DIR = REPO_ROOT / "benchmarks" / "screen"
+RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
+
+_NET = "net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False"
+_REFERENCE_PPO = ("cap_eta:0.2", "target_kl:None", "minibatch_sampling:'permutation'")
+
+
+@dataclass(frozen=True)
+class Arm:
+    """
+    A candidate setting of one evaluation row.
+
+    :param name: The arm's name (its folder under ``benchmarks/screen/``).
+    :param row: The evaluation row it modifies (``benchmarks.evaluate.ROWS``).
+    :param purpose: One line: what it changes and why.
+    :param params: RL Zoo ``-params key:value`` items added to the row.
+    """
+
+    name: str
+    row: str
+    purpose: str
+    params: tuple[str, ...]
+
+
+def _arms(*arms: Arm) -> dict[str, Arm]:
+    return {arm.name: arm for arm in arms}
+
+
+def _adam(eps: str) -> str:
+    return f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True, eps={eps}))'"
+
+
+#: Arms screened so far (the fourteenth session's, on the discrete maze; findings in ``benchmarks/study_findings.md``).
+ARMS: dict[str, Arm] = _arms(*(
+    Arm(name + suffix, row, purpose, params)
+    for suffix, row in (("", "discrete_maze_masked"), ("_nomask", "discrete_maze"))
+    for name, purpose, params in (
+        ("faithful", "the reference code's training: paper's eta, no KL stop, permutation minibatches, its 1e-4 "
+         "(/256) std clamp", (*_REFERENCE_PPO, "advantage_std_floor:0.0256")),
+        ("faithful_floor", "faithful, with the row's advantage std floor of 1 (raw units)",
+         (*_REFERENCE_PPO, "advantage_std_floor:1.0")),
+        ("ff_eps", "faithful_floor with Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
+         (*_REFERENCE_PPO, "advantage_std_floor:1.0", _adam("1e-5"))),
+        ("ff_eps4", "faithful_floor with Adam eps 1e-4", (*_REFERENCE_PPO, "advantage_std_floor:1.0", _adam("1e-4"))),
+    )
+))  # fmt: skip
+
+
+def run(arm: Arm, seeds: Sequence[int], workers: int = 2, screen_dir: Path | None = None) -> int:
+    """
+    Run an arm's seeds (skipping finished ones).
+
+    :param arm: The arm.
+    :param seeds: Selection seeds (each below 1000).
+    :param workers: Parallel training processes.
+    :param screen_dir: Root of the screens' runs (default: ``benchmarks/screen``).
+    :return: The number of failed runs.
+    :raises ValueError: For a seed of 1000 or more (those are for evaluation blocks).
+    """
+    if any(seed >= FIRST_BLOCK or seed < 0 for seed in seeds):
+        raise ValueError(f"screens use selection seeds in [0, {FIRST_BLOCK}); got {list(seeds)}")
+    root = (SCREEN_DIR if screen_dir is None else screen_dir) / arm.name
+    todo = [ROWS[arm.row].run(seed) for seed in seeds]
+    todo = [item for item in todo if not is_done(item, root)]
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        records = list(pool.map(lambda item: run_one(item, root, None, arm.params), todo))
+    return sum(record.get("returncode") not in (0, None) for record in records)
+
+
+def collect(screen_dir: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    Every finished screen run: one row per run (``arm, row, env, algo, variant, seed, last10_batch_cvar, ...``) and
+    the per-update curves.
+
+    :param screen_dir: Root of the screens' runs (default: ``benchmarks/screen``).
+    """
+    root = SCREEN_DIR if screen_dir is None else screen_dir
+    summaries, curves = [], []
+    for arm in ARMS.values():
+        if not (root / arm.name).is_dir():
+            continue
+        summary, curve = collect_runs(root / arm.name)
+        if summary.empty:
+            continue
+        threshold = ROWS[arm.row].threshold
+        summary = summary[summary["algo"] == ROWS[arm.row].algo]
+        summaries.append(summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= threshold))
+        curves.append(curve.assign(arm=arm.name)[["arm", "seed", "update", "env_steps", "batch_cvar"]])
+    if not summaries:
+        return pd.DataFrame(), pd.DataFrame()
+    columns = ["arm", "row", "env", "algo", "variant", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar"]
+    return pd.concat(summaries)[[*columns, "success"]], pd.concat(curves, ignore_index=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    Command-line entry point (see the module docstring).
+
+    :param argv: Arguments (``sys.argv[1:]`` when ``None``).
+    """
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run_parser = commands.add_parser("run", help="run an arm on selection seeds")
+    run_parser.add_argument("arm", choices=sorted(ARMS))
+    run_parser.add_argument("--seeds", nargs="+", type=int, required=True)
+    run_parser.add_argument("--workers", type=int, default=2)
+    commands.add_parser("collect", help="write results/screens.csv and screen_curves.csv")
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        return 1 if run(ARMS[args.arm], args.seeds, args.workers) else 0
+    summary, curves = collect()
+    summary.to_csv(RESULTS_DIR / "screens.csv", index=False)
+    curves.to_csv(RESULTS_DIR / "screen_curves.csv", index=False, float_format="%.4f")
+    for (arm, row), group in summary.groupby(["arm", "row"], sort=False):
+        values = " ".join(f"{v:.1f}" for v in group["last10_batch_cvar"])
+        print(f"{arm} ({row}): {int(group['success'].sum())}/{len(group)} -- {values}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
