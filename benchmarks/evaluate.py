@@ -388,7 +388,7 @@ def headline_markdown(table: pd.DataFrame) -> list[str]:
         exact = (f"{r.exact_final_mean:.2f} / {r.exact_best_model_mean:.2f}"
                  if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
         lines.append(
-            f"| {r.row} | {r.env} | {r.algo} | {r.variant} | {r.block} ({r.runs_done} run) | {r.criterion} | "
+            f"| {r.row} | {r.env} | {r.algo} | {r.variant} | {r.block} ({r.runs_done} done) | {r.criterion} | "
             f"{r.successes}/{r.n} | {interval} | {mean} | {r.per_seed} | {exact} | {r.target} | {r.target_met} | "
             f"{r.blocks_used} |"
         )

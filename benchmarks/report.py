@@ -142,7 +142,10 @@ def write_results_md(
     evaluation = path.parent / "results" / "evaluation.md"
     lines += ["## Headline: fresh-seed evaluation blocks", ""]
     if evaluation.is_file():  # python -m benchmarks.evaluate collect: the only numbers this package claims
-        lines += [line for line in evaluation.read_text().splitlines()[1:] if not line.startswith("<!--")][1:]
+        body = [line for line in evaluation.read_text().splitlines()[1:] if not line.startswith("<!--")]
+        while body and not body[0].strip():
+            body.pop(0)
+        lines += body
     else:
         lines.append("No block has been run yet (`python -m benchmarks.evaluate run --rows ...`).")
     lines += [

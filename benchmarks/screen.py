@@ -59,8 +59,8 @@ def _arms(*arms: Arm) -> dict[str, Arm]:
     return {arm.name: arm for arm in arms}
 
 
-def _adam(eps: str) -> str:
-    return f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True, eps={eps}))'"
+def _adam(eps: str, extra: str = "") -> str:
+    return f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True, eps={eps}{extra}))'"
 
 
 #: Arms screened so far (the fourteenth session's, on the discrete maze; findings in ``benchmarks/study_findings.md``).
@@ -75,6 +75,8 @@ ARMS: dict[str, Arm] = _arms(*(
         ("ff_eps", "faithful_floor with Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
          (*_REFERENCE_PPO, "advantage_std_floor:1.0", _adam("1e-5"))),
         ("ff_eps4", "faithful_floor with Adam eps 1e-4", (*_REFERENCE_PPO, "advantage_std_floor:1.0", _adam("1e-4"))),
+        ("ff_ams", "ff_eps with AMSGrad: Adam's second moment never decays, so no full step after a quiet spell",
+         (*_REFERENCE_PPO, "advantage_std_floor:1.0", _adam("1e-5", ", amsgrad=True"))),
     )
 ))  # fmt: skip
 

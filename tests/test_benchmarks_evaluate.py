@@ -121,3 +121,19 @@ def test_a_short_block_runs_resumably_and_is_collected(tmp_path: Path, monkeypat
     curves = pd.read_csv(tmp_path / "results" / "evaluation_curves.csv")
     assert len(curves) == 10 * 2  # 2 updates of 1,000 steps per run
     assert table.runs_done[0] == "10/10" and "discrete_maze_masked" in (tmp_path / "results" / "evaluation.md").read_text()
+
+
+def test_results_md_headline_is_the_evaluation_table(tmp_path: Path) -> None:
+    from benchmarks.report import write_results_md
+
+    manifest = [{"row": "discrete_maze_masked", "block": 1000}]
+    table = evaluate.summarise(_evaluation("discrete_maze_masked", [-4.0] * 9 + [-38.0]), manifest)
+    (tmp_path / "results").mkdir()
+    lines = ["# t", "", "<!-- g -->", "", *evaluate.headline_markdown(table)]
+    (tmp_path / "results" / "evaluation.md").write_text("\n".join(lines))
+    summary = pd.read_csv(Path(evaluate.RESULTS_DIR) / "summary.csv")
+    write_results_md(summary, pd.DataFrame(), [], [], tmp_path / "RESULTS.md")
+    text = (tmp_path / "RESULTS.md").read_text()
+    headline = text.index("## Headline: fresh-seed evaluation blocks")
+    assert headline < text.index("| discrete_maze_masked |") < text.index("## Selection runs")
+    assert "9/10 | 0.60-0.98 |" in text
