@@ -7,7 +7,7 @@ none is dropped, rerun or replaced. The headline numbers come from each row's la
 
 Commands::
 
-    python -m benchmarks.evaluate run --rows discrete_maze_masked vehicle_masked   # next unused block, resumably
+    python -m benchmarks.evaluate run --rows discrete_maze_masked vehicle_masked   # each row's block, resumably
     python -m benchmarks.evaluate run --rows discrete_maze_masked --block 2000
     python -m benchmarks.evaluate collect     # results/evaluation.csv, evaluation_curves.csv, evaluation.md
     python -m benchmarks.evaluate list        # the rows, their criteria and the blocks each has used
@@ -205,7 +205,8 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
     existing one to resume, after checking that the row has not changed since it started.
 
     :param row: The row.
-    :param block: Its first seed; ``None``: the row's next unused block, or its latest one if that is unfinished.
+    :param block: Its first seed; ``None``: the row's latest block if the row is unchanged since it started (resumed,
+        or nothing to do), else the next unused block (an error while the latest block is unfinished).
     :param size: Seeds of a new block.
     :param path: ``blocks.json`` (default: ``results/blocks.json``).
     :raises ValueError: For a selection seed, or a block whose YAML row has changed since it started.
@@ -216,8 +217,16 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
         raise ValueError(f"{row.name}: hyperparams/{row.algo}.yml has no row for {row.env}")
     manifest = read_manifest(path)
     mine = [entry for entry in manifest if entry["row"] == row.name]
-    if block is None and mine and not all(is_done(row.run(seed), blocks_dir()) for seed in mine[-1]["seeds"]):
-        block = mine[-1]["block"]  # resume the unfinished latest block
+    if block is None and mine:
+        latest = mine[-1]
+        if latest["yaml_hash"] == row_hash(entry_now):
+            block = latest["block"]  # the frozen row has its block: resume it (or nothing left to do)
+        elif not all(is_done(row.run(seed), blocks_dir()) for seed in latest["seeds"]):
+            raise ValueError(
+                f"{row.name}: hyperparams/{row.algo}.yml's {row.env} row has changed while its block "
+                f"{latest['block']} is unfinished; finish that block with the row it started with, or start the "
+                f"revised row's block explicitly (--block {next_block(row.name, manifest)})"
+            )
     if block is None:
         block = next_block(row.name, manifest)
     seeds = block_seeds(block, size)

@@ -58,12 +58,18 @@ def test_a_block_freezes_its_row(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     yaml_row["cap_eta"] = 0.2
     with pytest.raises(ValueError, match=r"has changed since block 1000 started.*next unused block \(2000\)"):
         evaluate.start_block(row, 1000, path=manifest)
-    with pytest.raises(ValueError, match="has changed since block 1000"):
-        evaluate.start_block(row, None, path=manifest)  # the unfinished latest block is the one resumed
+    with pytest.raises(ValueError, match=r"changed while its block 1000 is unfinished.*--block 2000"):
+        evaluate.start_block(row, None, path=manifest)
     # The revised row on its own block; the manifest keeps both.
     assert evaluate.start_block(row, 2000, path=manifest)["block"] == 2000
+    # The same row again: its block, not a new one.
+    assert evaluate.start_block(row, None, path=manifest)["block"] == 2000
     assert [e["block"] for e in evaluate.read_manifest(manifest)] == [1000, 2000]
     assert evaluate.next_block(row.name, evaluate.read_manifest(manifest)) == 3000
+    # Once the latest block is finished, a revised row gets the next unused block without being asked.
+    monkeypatch.setattr(evaluate, "is_done", lambda run, runs_dir: True)
+    yaml_row["cap_eta"] = 0.5
+    assert evaluate.start_block(row, None, path=manifest)["block"] == 3000
     with pytest.raises(ValueError, match="seeds below it are for selection"):
         evaluate.start_block(row, 0, path=manifest)
 
