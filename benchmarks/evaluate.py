@@ -254,7 +254,7 @@ def _exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alp
     if row_env not in EXACT_ENVS or not model_path.is_file():
         return math.nan
     import sb3_cvar
-    from sb3_cvar.exact import distribution_cvar, return_distribution
+    from sb3_cvar.exact import return_distribution
 
     classes = {"capped_ppo": sb3_cvar.CappedPPO, "maskable_capped_ppo": sb3_cvar.MaskableCappedPPO,
                "cvar_ppo": sb3_cvar.CVaRPPO, "maskable_cvar_ppo": sb3_cvar.MaskableCVaRPPO}  # fmt: skip
@@ -262,7 +262,7 @@ def _exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alp
         return math.nan
     model = classes[algo].load(model_path, device="cpu")
     kwargs = {key: type_value(value) for key, value in env_kwargs.items()}
-    return float(distribution_cvar(return_distribution(row_env, model, **kwargs), alpha))
+    return float(return_distribution(row_env, model, **kwargs).cvar(alpha))
 
 
 def type_value(value: object) -> object:

@@ -143,3 +143,19 @@ def test_results_md_headline_is_the_evaluation_table(tmp_path: Path) -> None:
     headline = text.index("## Headline: fresh-seed evaluation blocks")
     assert headline < text.index("| discrete_maze_masked |") < text.index("## Selection runs")
     assert "9/10 | 0.60-0.98 |" in text
+
+
+def test_exact_cvar_reads_the_rows_env_kwargs_as_the_zoo_does(tmp_path: Path) -> None:
+    # The betting game at win_prob 0.88, the kwargs given as on RL Zoo's command line ("0.88", a string).
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_cvar import CappedPPO
+    from sb3_cvar.exact import return_distribution
+
+    env = make_vec_env("CappedBetting-v0", n_envs=1, seed=0, env_kwargs={"win_prob": 0.88})
+    model = CappedPPO("MlpPolicy", env, seed=0, n_steps=64, batch_size=64, policy_kwargs={"net_arch": [8]})
+    model.save(tmp_path / "model.zip")
+    value = evaluate._exact_cvar("CappedBetting-v0", "capped_ppo", tmp_path / "model.zip", {"win_prob": "0.88"}, 0.2)
+    assert value == pytest.approx(return_distribution("CappedBetting-v0", model, win_prob=0.88).cvar(0.2))
+    assert value != pytest.approx(return_distribution("CappedBetting-v0", model, win_prob=0.8).cvar(0.2))
+    assert math.isnan(evaluate._exact_cvar("CappedBetting-v0", "capped_ppo", tmp_path / "absent.zip", {}, 0.2))
