@@ -461,7 +461,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run (or resume) blocks of the given rows")
     run.add_argument("--rows", nargs="+", required=True, help=f"rows: {', '.join(ROWS)}")
-    run.add_argument("--block", type=int, default=None, help="first seed of the block (default: the row's frozen block, or its next unused one)")
+    run.add_argument(
+        "--block", type=int, default=None, help="first seed of the block (default: the row's frozen block, or its next unused)"
+    )
     run.add_argument("--size", type=int, default=BLOCK_SIZE, help="seeds of a new block")
     run.add_argument("--workers", type=int, default=2, help="parallel training processes (one per core)")
     run.add_argument("-n", "--n-timesteps", type=int, default=None, help=argparse.SUPPRESS)  # smoke tests only
