@@ -419,17 +419,26 @@ def _run(args: argparse.Namespace) -> int:
     todo.sort(key=lambda item: item[1].seed)
     print(f"{len(todo)} runs to do with {args.workers} workers", flush=True)
     failures = 0
+    rows = {run: row for row, run in todo}
+
+    def report(run: Run, record: dict) -> None:
+        nonlocal failures
+        status = "skipped" if record.get("skipped") else ("ok" if record["returncode"] == 0 else "FAILED")
+        failures += status == "FAILED"
+        print(f"{rows[run].name} seed {run.seed}: {status} in {record['wall_time_s']:.0f}s", flush=True)
+
+    if args.ray is not None:
+        from benchmarks.ray_runner import run_on_ray  # Ray is an optional extra: imported only when asked for
+
+        freqs = {run: row.zoo_eval_freq for row, run in todo}
+        run_on_ray([run for _, run in todo], blocks_dir(), args.ray, args.n_timesteps, (), freqs, on_result=report)
+        return 1 if failures else 0
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
         futures = {
-            pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): (row, run)
-            for row, run in todo
+            pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): run for row, run in todo
         }
         for future in as_completed(futures):
-            row, run = futures[future]
-            record = future.result()
-            status = "skipped" if record.get("skipped") else ("ok" if record["returncode"] == 0 else "FAILED")
-            failures += status == "FAILED"
-            print(f"{row.name} seed {run.seed}: {status} in {record['wall_time_s']:.0f}s", flush=True)
+            report(futures[future], future.result())
     return 1 if failures else 0
 
 
@@ -466,6 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     run.add_argument("--size", type=int, default=BLOCK_SIZE, help="seeds of a new block")
     run.add_argument("--workers", type=int, default=2, help="parallel training processes (one per core)")
+    run.add_argument("--ray", metavar="ADDRESS", default=None, help="run on a Ray cluster (as benchmarks.run_grid --ray)")
     run.add_argument("-n", "--n-timesteps", type=int, default=None, help=argparse.SUPPRESS)  # smoke tests only
     commands.add_parser("collect", help="write results/evaluation.csv, evaluation_curves.csv and evaluation.md")
     commands.add_parser("list", help="the rows and the blocks each has used")

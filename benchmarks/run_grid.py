@@ -29,7 +29,6 @@ import argparse
 import json
 import math
 import os
-import shutil
 import subprocess
 import sys
 import threading
@@ -41,12 +40,13 @@ from pathlib import Path
 
 import yaml
 
-__all__ = ["MIN_CAPS", "Run", "build_grid", "main", "run_one"]
+from benchmarks.execute import DONE_MARKER, execute
+
+__all__ = ["MIN_CAPS", "Run", "build_grid", "main", "run_one", "train_run"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_RUNS_DIR = REPO_ROOT / "benchmarks" / "runs"
 HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
-DONE_MARKER = "done.json"
 
 #: The paper's three minimum caps per env (raw return units): C^M = VaR_α(π*), CVaR_α(expected-value policy),
 #: and the conservative / random policy's CVaR (hyperparameters.md, Return Capping table).
@@ -93,6 +93,10 @@ class Run:
         parts = [] if self.min_cap is None else [f"min_cap_{self.min_cap:g}"]
         parts += [f"{key}_{value}" for key, value in self.env_kwargs]
         return "_".join(parts) or "default"
+
+    def record(self) -> dict:
+        """The fields that name the run in its ``done.json`` / ``failed.json``."""
+        return {"env": self.env, "algo": self.algo, "seed": self.seed, "variant": self.variant, "min_cap": self.min_cap}
 
     def directory(self, runs_dir: Path) -> Path:
         """
@@ -231,7 +235,7 @@ def run_one(
         # as to do (two grids over overlapping runs), and training would delete its results.
         if is_done(run, runs_dir):
             return {"returncode": None, "wall_time_s": 0.0, "skipped": "finished by another grid process"}
-        return _train(run, directory, runs_dir, n_timesteps, extra_params, eval_freq)
+        return train_run(run, directory, runs_dir, n_timesteps, extra_params, eval_freq)
     finally:
         lock.unlink(missing_ok=True)
 
@@ -258,37 +262,22 @@ def _acquire_lock(directory: Path) -> Path | None:
     return None
 
 
-def _train(
+def train_run(
     run: Run, directory: Path, runs_dir: Path, n_timesteps: int | None, extra_params: Sequence[str], eval_freq: int = -1
 ) -> dict:
-    if directory.exists():
-        shutil.rmtree(directory)  # an interrupted attempt: the zoo would otherwise start a second run id beside it
-    directory.mkdir(parents=True)
+    """
+    Train one run into ``directory`` (deleting what is there) and write its ``done.json``, or ``failed.json``.
+
+    :param run: The run.
+    :param directory: Its folder (``run.directory(runs_dir)``).
+    :param runs_dir: Root of the runs.
+    :param n_timesteps: Override of the YAML's ``n_timesteps``.
+    :param extra_params: Further ``-params key:value`` items.
+    :param eval_freq: RL Zoo's ``--eval-freq``.
+    :return: The record written.
+    """
     cmd = run.command(runs_dir, n_timesteps, extra_params, eval_freq)
-    # One torch/BLAS thread per process: the grid runs one process per core.
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    start = time.time()
-    with (directory / "train.log").open("w") as log_file:
-        process = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, stdout=log_file, stderr=subprocess.STDOUT)
-        # wait4: this child's own CPU time (user + system), which a shared machine does not inflate as it does
-        # wall time; steps per CPU second is the run's speed on a core of its own.
-        _, status, usage = os.wait4(process.pid, 0)
-        returncode = process.returncode = os.waitstatus_to_exitcode(status)
-    record = {
-        "env": run.env,
-        "algo": run.algo,
-        "seed": run.seed,
-        "variant": run.variant,
-        "min_cap": run.min_cap,
-        "command": cmd,
-        "returncode": returncode,
-        "wall_time_s": time.time() - start,
-        "cpu_time_s": usage.ru_utime + usage.ru_stime,
-        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    name = DONE_MARKER if returncode == 0 else "failed.json"
-    (directory / name).write_text(json.dumps(record, indent=2) + "\n")
-    return record
+    return execute(cmd, directory, REPO_ROOT, run.record())
 
 
 def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -320,6 +309,13 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar=("EVAL_FREQ", "N_EPISODES"),
         default=None,
         help="add sb3_cvar.callbacks.CVaREvalCallback (as the YAML 'callback' key, via -params) to every run",
+    )
+    parser.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        default=None,
+        help="run each run as a Ray task of one CPU on the cluster at ADDRESS ('auto': the local cluster; 'local': "
+        "start a Ray instance here with one worker per core); needs pip install -e '.[ray]'",
     )
     parser.add_argument("--update-results", action="store_true", help="regenerate benchmarks/results after each run")
     parser.add_argument("--dry-run", action="store_true", help="list the runs and whether they are done, run nothing")
@@ -357,26 +353,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     start = time.time()
     lock = threading.Lock()
     failures = 0
-    with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = {pool.submit(run_one, run, runs_dir, args.n_timesteps, params): run for run in todo}
-        for future in as_completed(futures):
-            run = futures[future]
-            record = future.result()
-            with lock:
-                if record.get("skipped"):
-                    print(f"skip {run.env} {run.algo} {run.variant} seed {run.seed}: {record['skipped']}", flush=True)
-                    continue
-                ok = record["returncode"] == 0
-                n_done += ok
-                failures += not ok
-                status = "ok" if ok else f"FAILED (rc={record['returncode']}, see train.log)"
-                print(
-                    f"[{n_done}/{total}] {run.env} {run.algo} {run.variant} seed {run.seed}: {status} "
-                    f"in {record['wall_time_s']:.0f}s; grid elapsed {time.time() - start:.0f}s",
-                    flush=True,
-                )
-                if args.update_results:
-                    _update_results()
+
+    def report(run: Run, record: dict) -> None:
+        nonlocal n_done, failures
+        with lock:
+            if record.get("skipped"):
+                print(f"skip {run.env} {run.algo} {run.variant} seed {run.seed}: {record['skipped']}", flush=True)
+                return
+            ok = record["returncode"] == 0
+            n_done += ok
+            failures += not ok
+            reason = record.get("error") or "see train.log"
+            status = "ok" if ok else f"FAILED (rc={record['returncode']}, {reason})"
+            print(
+                f"[{n_done}/{total}] {run.env} {run.algo} {run.variant} seed {run.seed}: {status} "
+                f"in {record['wall_time_s']:.0f}s; grid elapsed {time.time() - start:.0f}s",
+                flush=True,
+            )
+            if args.update_results:
+                _update_results()
+
+    if args.ray is not None:
+        from benchmarks.ray_runner import run_on_ray  # Ray is an optional extra: imported only when asked for
+
+        run_on_ray(todo, runs_dir, args.ray, args.n_timesteps, params, on_result=report)
+    else:
+        with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
+            futures = {pool.submit(run_one, run, runs_dir, args.n_timesteps, params): run for run in todo}
+            for future in as_completed(futures):
+                report(futures[future], future.result())
     return 0 if failures == 0 and n_done == total else 1
 
 

@@ -159,3 +159,12 @@ def test_exact_cvar_reads_the_rows_env_kwargs_as_the_zoo_does(tmp_path: Path) ->
     assert value == pytest.approx(return_distribution("CappedBetting-v0", model, win_prob=0.88).cvar(0.2))
     assert value != pytest.approx(return_distribution("CappedBetting-v0", model, win_prob=0.8).cvar(0.2))
     assert math.isnan(evaluate._exact_cvar("CappedBetting-v0", "capped_ppo", tmp_path / "absent.zip", {}, 0.2))
+
+
+@pytest.mark.slow
+def test_a_block_runs_on_ray(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(evaluate, "BLOCKS_DIR", tmp_path / "blocks")
+    monkeypatch.setattr(evaluate, "MANIFEST", tmp_path / "results" / "blocks.json")
+    assert evaluate.main(["run", "--rows", "discrete_maze", "-n", "1000", "--ray", "local"]) == 0
+    evaluation, _ = evaluate.collect(evaluate.read_manifest())
+    assert list(evaluation["seed"]) == list(range(1000, 1010)) and set(evaluation["status"]) == {"done"}
