@@ -42,7 +42,7 @@ import yaml
 
 from benchmarks.execute import DONE_MARKER, execute
 
-__all__ = ["MIN_CAPS", "Run", "build_grid", "main", "run_one", "train_run"]
+__all__ = ["MIN_CAPS", "Run", "build_grid", "main", "run_one"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_RUNS_DIR = REPO_ROOT / "benchmarks" / "runs"
@@ -235,7 +235,7 @@ def run_one(
         # as to do (two grids over overlapping runs), and training would delete its results.
         if is_done(run, runs_dir):
             return {"returncode": None, "wall_time_s": 0.0, "skipped": "finished by another grid process"}
-        return train_run(run, directory, runs_dir, n_timesteps, extra_params, eval_freq)
+        return _train(run, directory, runs_dir, n_timesteps, extra_params, eval_freq)
     finally:
         lock.unlink(missing_ok=True)
 
@@ -262,7 +262,7 @@ def _acquire_lock(directory: Path) -> Path | None:
     return None
 
 
-def train_run(
+def _train(
     run: Run, directory: Path, runs_dir: Path, n_timesteps: int | None, extra_params: Sequence[str], eval_freq: int = -1
 ) -> dict:
     """
