@@ -30,18 +30,18 @@ import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.evaluation_rows import EXACT_ENVS, ROWS, EvalRow
+from benchmarks.evaluation_table import headline_markdown, summarise, wilson_interval
 from benchmarks.logs import RunLogs
 from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one, yaml_rows
-from benchmarks.stats import ENV_ALPHA, t_interval
+from benchmarks.stats import ENV_ALPHA
 from benchmarks.summary import analyse_run
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "EvalRow",
     "block_seeds",
     "collect",
+    "headline_markdown",
     "main",
     "next_block",
     "row_hash",
@@ -63,80 +64,6 @@ MANIFEST = RESULTS_DIR / "blocks.json"
 BLOCK_SIZE = 10
 #: Seeds below this are for selection (screens, studies); blocks start at multiples of it.
 FIRST_BLOCK = 1000
-#: RL Zoo's default ``--eval-freq`` (``rl_zoo3/train.py``), used for rows with an exact solver.
-ZOO_EVAL_FREQ = 25_000
-EXACT_ENVS = ("CappedBetting-v0", "CappedAutonomousVehicle-v0")
-
-_REFERENCE_GUARD = (("penalty_steps", "32"), ("guard_prob", "0.05"), ("fixed_guard_cost", "64.0"))
-
-
-@dataclass(frozen=True)
-class EvalRow:
-    """
-    One row of the evaluation table: an (env, algorithm, env variant) the package ships, and what a seed must reach.
-
-    :param name: The row's name on the command line and in the tables.
-    :param env: Env id.
-    :param algo: RL Zoo algorithm name (its YAML row in ``hyperparams/{algo}.yml`` is what is frozen).
-    :param threshold: A seed succeeds when its last-10-update batch CVaR is at least this.
-    :param criterion: The success criterion in words.
-    :param target: The target on a block (issue 26), in words.
-    :param env_kwargs: RL Zoo ``--env-kwargs`` of the variant.
-    :param min_fraction: Fewest successes per seed of the block for the target.
-    :param min_mean: Lowest mean of the block's last-10 values for the target (``None``: no mean target).
-    """
-
-    name: str
-    env: str
-    algo: str
-    threshold: float
-    criterion: str
-    target: str
-    env_kwargs: tuple[tuple[str, str], ...] = ()
-    min_fraction: float = 0.0
-    min_mean: float | None = None
-
-    def run(self, seed: int) -> Run:
-        """
-        The grid run of one seed.
-
-        :param seed: The seed.
-        """
-        return Run(self.env, self.algo, seed, env_kwargs=self.env_kwargs)
-
-    @property
-    def zoo_eval_freq(self) -> int:
-        """RL Zoo's ``--eval-freq`` for the row's runs: its default where an exact solver scores ``best_model.zip``."""
-        return ZOO_EVAL_FREQ if self.env in EXACT_ENVS else -1
-
-
-def _rows(*rows: EvalRow) -> dict[str, EvalRow]:
-    return {row.name: row for row in rows}
-
-
-_WITHIN_4 = "within 10% of -4"
-#: The rows of the evaluation table (issue 26's targets), Return Capping first, then the baselines its figures use.
-ROWS: dict[str, EvalRow] = _rows(
-    EvalRow("discrete_maze_masked", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4, ">= 9/10",
-            min_fraction=0.9),
-    EvalRow("discrete_maze", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10", min_fraction=0.8),
-    EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
-            min_fraction=0.9),
-    EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
-            "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
-    EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
-            ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9),
-    EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17", "every seed >= 17, mean >= 20.5",
-            (("win_prob", "0.88"),), 1.0, 20.5),
-    EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75", "mean >= 3.75", min_mean=3.75),
-    EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", ">= 9/10, mean >= 240",
-            (("fixed_reset_seed", "4"),), 0.9, 240.0),
-    EvalRow("maze_paper_guard_masked_cvar_ppo", "CappedGuardedMaze-v0", "maskable_cvar_ppo", -20.0,
-            "guard-avoiding (>= -20)", "comparison"),
-    EvalRow("lunar_lander_cvar_ppo", "CappedLunarLander-v0", "cvar_ppo", 200.0, ">= 200", "comparison",
-            (("fixed_reset_seed", "4"),)),
-    EvalRow("lunar_lander_ppo", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", "comparison", (("fixed_reset_seed", "4"),)),
-)  # fmt: skip
 
 
 def block_seeds(block: int, size: int = BLOCK_SIZE) -> list[int]:
@@ -315,93 +242,6 @@ def collect(manifest: Sequence[dict], runs_dir: Path | None = None) -> tuple[pd.
     evaluation = pd.DataFrame(rows)
     curve_frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
     return evaluation, curve_frame
-
-
-def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """
-    Wilson score interval of a binomial proportion (Wilson 1927), ``(nan, nan)`` for ``n == 0``.
-
-    :param successes: Successes.
-    :param n: Trials.
-    :param confidence: Coverage.
-    """
-    if n == 0:
-        return math.nan, math.nan
-    from scipy import stats
-
-    z = float(stats.norm.ppf(0.5 + confidence / 2))
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFrame:
-    """
-    The headline table: per row, its latest block's success fraction (Wilson 95%), mean (t 95%), per-seed values,
-    whether the target is met, and every block the row has used.
-
-    :param evaluation: :func:`collect`'s per-run table.
-    :param manifest: The started blocks.
-    """
-    out = []
-    for name, row in ROWS.items():
-        blocks = [entry["block"] for entry in manifest if entry["row"] == name]
-        if not blocks:
-            continue
-        latest = evaluation[(evaluation["row"] == name) & (evaluation["block"] == blocks[-1])]
-        done = latest[latest["status"] == "done"]
-        values = done["last10_batch_cvar"].to_numpy(dtype=float)
-        successes, n = int(done["success"].sum()), len(done)
-        low, high = wilson_interval(successes, n)
-        mean, half = t_interval(values)
-        met = n == len(latest) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
-        if row.min_mean is not None:
-            met = met and mean >= row.min_mean
-        out.append({
-            "row": name, "env": row.env, "algo": row.algo, "variant": row.run(0).variant, "block": blocks[-1],
-            "runs_done": f"{n}/{len(latest)}", "criterion": row.criterion, "successes": successes, "n": n,
-            "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
-            "mean_ci95": half, "per_seed": " ".join(f"{v:.2f}" for v in values), "target": row.target,
-            "target_met": ("yes" if met else "no") if n == len(latest) else "(block unfinished)",
-            "exact_final_mean": float(np.nanmean(done["exact_cvar_final"])) if done["exact_cvar_final"].notna().any()
-            else math.nan,
-            "exact_best_model_mean": float(np.nanmean(done["exact_cvar_best_model"]))
-            if done["exact_cvar_best_model"].notna().any() else math.nan,
-            "blocks_used": " ".join(str(block) for block in blocks),
-        })  # fmt: skip
-    return pd.DataFrame(out)
-
-
-def headline_markdown(table: pd.DataFrame) -> list[str]:
-    """
-    The headline table as Markdown lines (for ``results/evaluation.md`` and ``RESULTS.md``).
-
-    :param table: :func:`summarise`'s table.
-    """
-    lines = [
-        "Each row's latest fresh-seed block (`python -m benchmarks.evaluate`; protocol: `benchmarks/evaluation.md`).",
-        "Value per seed: the mean of the last 10 updates' batch CVaR. *Seeds meeting it*: successes / runs with a",
-        "95% Wilson interval; *mean*: ± the half-width of a 95% Student-t interval. *Exact*: the exact CVaR_α of the",
-        "final policy and of RL Zoo's `best_model.zip` (stochastic policies, `sb3_cvar.exact`), where the env has a",
-        "solver. Every run of a block is listed; *blocks used* shows every block the row has had.",
-        "",
-        "| row | env | algorithm | variant | block | criterion | seeds meeting it | 95% interval | mean | per seed | "
-        "exact final / best model | target | met | blocks used |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in table.itertuples():
-        interval = f"{r.wilson_low:.2f}-{r.wilson_high:.2f}" if math.isfinite(r.wilson_low) else ""
-        mean = f"{r.mean:.2f} ± {r.mean_ci95:.2f}" if math.isfinite(r.mean_ci95) else (
-            f"{r.mean:.2f}" if math.isfinite(r.mean) else "")  # fmt: skip
-        exact = (f"{r.exact_final_mean:.2f} / {r.exact_best_model_mean:.2f}"
-                 if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
-        lines.append(
-            f"| {r.row} | {r.env} | {r.algo} | {r.variant} | {r.block} ({r.runs_done} done) | {r.criterion} | "
-            f"{r.successes}/{r.n} | {interval} | {mean} | {r.per_seed} | {exact} | {r.target} | {r.target_met} | "
-            f"{r.blocks_used} |"
-        )
-    return lines
 
 
 def _run(args: argparse.Namespace) -> int:
