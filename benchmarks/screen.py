@@ -59,8 +59,9 @@ def _arms(*arms: Arm) -> dict[str, Arm]:
     return {arm.name: arm for arm in arms}
 
 
-def _adam(eps: str, extra: str = "") -> str:
-    return f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True, eps={eps}{extra}))'"
+def _adam(eps: str, extra: str = "", ortho: bool = False) -> str:
+    net = _NET.removesuffix(", ortho_init=False") if ortho else _NET
+    return f"policy_kwargs:'dict({net}, optimizer_kwargs=dict(fused=True, eps={eps}{extra}))'"
 
 
 #: Arms screened so far (the fourteenth session's, on the discrete maze; findings in ``benchmarks/study_findings.md``).
@@ -78,6 +79,16 @@ ARMS: dict[str, Arm] = _arms(*(
         ("ff_ams", "ff_eps with AMSGrad: Adam's second moment never decays, so no full step after a quiet spell",
          (*_REFERENCE_PPO, "advantage_std_floor:1.0", _adam("1e-5", ", amsgrad=True"))),
     )
+), *(
+    # The fifteenth session's: the unmasked maze's block-1000 failures commit to the guard route by ~10k steps, while
+    # the cap climbs from -90 to -45 in ~6 updates; the other rows' late losses, as the discrete maze's before eps.
+    Arm("eta_0.05_nomask", "discrete_maze", "the paper's eta / 4: the cap stays low (no route preferred) while both "
+        "routes are learnt", ("cap_eta:0.05",)),
+    Arm("lr_3e-4_nomask", "discrete_maze", "learning rate 3e-4 (SB3's PPO default): slower commitment to the first "
+        "route found", ("learning_rate:0.0003",)),
+    Arm("eps_lunar", "lunar_lander", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
+        (_adam("1e-5", ortho=True),)),
+    Arm("eps_maze_reference", "maze_reference_guard_masked", "Adam eps 1e-5 (as eps_lunar)", (_adam("1e-5"),)),
 ))  # fmt: skip
 
 
