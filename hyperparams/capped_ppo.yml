@@ -28,7 +28,9 @@ CappedBetting-v0:
   # policies' greedy versions were 1.3-2.1 above them in exact CVaR (study arm eta_1_lin_lr_ep_10_20k_sharpen_0.03;
   # benchmarks/results/study.md, betting_gap.md). Over 5 seeds 20.59 at p = 0.88 against 19.63 before, and 4.54 at
   # p = 0.8 against 4.72 (within one standard error, 0.32: the tenth session's rule in benchmarks/study.py).
-  ent_coef_schedule: {400000: -0.03}
+  callback:
+    - sb3_cvar.callbacks.EntropyCoefficientSchedule:
+        schedule: {400000: -0.03}
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2
@@ -105,11 +107,12 @@ CappedGuardedMazeDiscrete-v0:
   # Training: the paper's reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed
   # every epoch, smooth-L1 value loss with weight 1, PyTorch's default initialisation), the advantages' std floored
   # at 1 (raw units). Results: benchmarks/RESULTS.md.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
   vf_coef: 1.0
 
 CappedLunarLander-v0:

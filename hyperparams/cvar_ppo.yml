@@ -25,7 +25,9 @@ CappedBetting-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   # An entropy penalty of 0.03 from 400k steps, as in Return Capping's row (see n_steps above).
-  ent_coef_schedule: {400000: -0.03}
+  callback:
+    - sb3_cvar.callbacks.EntropyCoefficientSchedule:
+        schedule: {400000: -0.03}
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2
@@ -81,13 +83,14 @@ CappedGuardedMazeDiscrete-v0:
   # PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch, smooth-L1 value loss
   # with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the advantages' std
   # floored at 1 (raw units) and KL early stopping.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
+    minibatch_sampling: "replacement"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
   target_kl: 0.02
 
 CappedLunarLander-v0:

@@ -30,13 +30,14 @@ CappedAutonomousVehicle-v0:
   # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
   # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
   # advantages' std floored at 1 (raw units) and KL early stopping.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
+    minibatch_sampling: "replacement"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
   target_kl: 0.02
 
 CappedGuardedMaze-v0:
@@ -70,13 +71,14 @@ CappedGuardedMaze-v0:
   # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
   # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
   # advantages' std floored at 1 (raw units) and KL early stopping.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
+    minibatch_sampling: "replacement"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
   target_kl: 0.02
   # An entropy penalty of 0.02 from 700k, for a run whose batch CVaR has reached -20 (off the guard route; study arm
   # rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20, benchmarks/study_findings.md, twelfth and thirteenth sessions).
@@ -84,8 +86,10 @@ CappedGuardedMaze-v0:
   # dips of the final policies); paper guard, 5 seeds: -9.25, 5/5 (-8.76 without it). A penalty from 700k for every
   # run locks one still on the guard route there (paper seed 4); one from the first batch at -20 sharpens some runs
   # so early that they drift back onto the guard route later (reference seed 2).
-  ent_coef_cvar_schedule: {-20: -0.02}
-  ent_coef_cvar_start: 700000
+  callback:
+    - sb3_cvar.callbacks.EntropyCoefficientOnCVaR:
+        levels: {-20: -0.02}
+        start: 700000
 
 CappedGuardedMazeDiscrete-v0:
   n_timesteps: !!float 1e5
@@ -112,9 +116,10 @@ CappedGuardedMazeDiscrete-v0:
   # Training: the paper's reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed
   # every epoch, smooth-L1 value loss with weight 1, PyTorch's default initialisation), the advantages' std floored
   # at 1 (raw units). Results: benchmarks/RESULTS.md.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
   vf_coef: 1.0

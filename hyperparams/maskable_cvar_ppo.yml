@@ -26,13 +26,14 @@ CappedAutonomousVehicle-v0:
   # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
   # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
   # advantages' std floored at 1 (raw units) and KL early stopping.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
+    minibatch_sampling: "replacement"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
   target_kl: 0.02
 
 CappedGuardedMaze-v0:
@@ -54,20 +55,23 @@ CappedGuardedMaze-v0:
   # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
   # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
   # advantages' std floored at 1 (raw units) and KL early stopping.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
+    minibatch_sampling: "replacement"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
   target_kl: 0.02
   # Return Capping's entropy penalty (its CappedGuardedMaze-v0 row in maskable_capped_ppo.yml), so both train alike: 0.02 from
   # 700k, for a run whose batch CVaR has reached -20 (study arm rfk_sharpen_0.02_after_cvar_-20,
   # benchmarks/study_findings.md, thirteenth session). Over seeds 0-2: paper guard -11.99 (-13.86 without it),
   # reference guard -11.75 (-15.65 without it).
-  ent_coef_cvar_schedule: {-20: -0.02}
-  ent_coef_cvar_start: 700000
+  callback:
+    - sb3_cvar.callbacks.EntropyCoefficientOnCVaR:
+        levels: {-20: -0.02}
+        start: 700000
 
 CappedGuardedMazeDiscrete-v0:
   n_timesteps: !!float 2e5
@@ -88,11 +92,12 @@ CappedGuardedMazeDiscrete-v0:
   # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
   # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
   # advantages' std floored at 1 (raw units) and KL early stopping.
-  reward_scale: 0.00390625
-  advantage_normalization: "rollout"
-  advantage_std_floor: 1.0
-  recompute_advantages: True
-  value_loss: "huber"
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    advantage_std_floor: 1.0
+    recompute_advantages: True
+    value_loss: "huber"
+    minibatch_sampling: "replacement"
   vf_coef: 1.0
-  minibatch_sampling: "replacement"
   target_kl: 0.02

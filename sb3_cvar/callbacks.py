@@ -1,4 +1,5 @@
-"""Evaluation of a policy's return distribution on a separate env: CVaR and VaR at several levels.
+"""Callbacks: evaluation of a policy's return distribution on a separate env (CVaR and VaR at several levels), and
+the entropy-coefficient schedules of :mod:`sb3_cvar.entropy_schedules` (re-exported here for RL Zoo rows).
 
 The paper's metric is the CVaR of each training batch's own episodes (``rollout/cvar``). That metric mixes the
 policy's improvement with its exploration during the batch; :class:`CVaREvalCallback` gives the cleaner one: the
@@ -21,8 +22,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, 
 from sb3_cvar.common.evaluation import evaluate_returns, evaluation_seed, isolated_rng
 from sb3_cvar.common.risk import check_alpha, cvar, var
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
+from sb3_cvar.entropy_schedules import EntropyCoefficientOnCVaR, EntropyCoefficientSchedule
 
-__all__ = ["CVaREvalCallback", "evaluate_returns"]  # evaluate_returns: re-exported from sb3_cvar.common.evaluation
+# Re-exported: evaluate_returns from sb3_cvar.common.evaluation, the entropy schedules from sb3_cvar.entropy_schedules.
+__all__ = ["CVaREvalCallback", "EntropyCoefficientOnCVaR", "EntropyCoefficientSchedule", "evaluate_returns"]
 
 #: File name of the evaluations when ``log_path`` is a folder or is found from the training env's Monitor.
 EVALUATIONS_FILE = "cvar_evaluations.npz"

@@ -7,7 +7,9 @@ about 480 env steps, seed 0, one torch thread. Rows whose schedules start late h
 ``rollout/cvar``, the losses, ...; not ``time/``), and a SHA-256 of the final weights.
 
 ``tests/data/behaviour_reference.json`` holds the values from the code before the constructor and schedule changes
-of issue 27 (commit 0e965c9); ``tests/test_behaviour_unchanged.py`` reruns every case and compares. To regenerate
+of issue 27 (commit 0e965c9, whose rows and cases used the old keys: flat training options, ``ent_coef_schedule``,
+``ent_coef_cvar_schedule`` / ``_start``, ``cap_eta_schedule: linear``); ``tests/test_behaviour_unchanged.py`` reruns
+every case with today's keys (the same settings) and compares. To regenerate
 (only for a deliberate change of behaviour, and say so in the commit)::
 
     python tests/behaviour_reference.py tests/data/behaviour_reference.json
@@ -66,16 +68,23 @@ def cases() -> dict[str, tuple[str, str, dict[str, Any]]]:
             if int(row.get("batch_size", 64)) > n_steps * n_envs:
                 overrides["batch_size"] = n_steps * n_envs
             rollout = n_steps * n_envs
-            if "ent_coef_schedule" in row:
-                overrides["ent_coef_schedule"] = {2 * rollout: value for value in row["ent_coef_schedule"].values()}
-            if "ent_coef_cvar_schedule" in row:
-                overrides["ent_coef_cvar_schedule"] = {-1000.0: v for v in row["ent_coef_cvar_schedule"].values()}
-                overrides["ent_coef_cvar_start"] = 2 * rollout
+            callbacks = []
+            for entry in row.get("callback", []):
+                ((name, kwargs),) = entry.items()
+                if name.endswith("EntropyCoefficientSchedule"):
+                    kwargs = {"schedule": {2 * rollout: value for value in kwargs["schedule"].values()}}
+                elif name.endswith("EntropyCoefficientOnCVaR"):
+                    kwargs = {"levels": {-1000.0: value for value in kwargs["levels"].values()}, "start": 2 * rollout}
+                callbacks.append({name: kwargs})
+            if callbacks:
+                overrides["callback"] = callbacks
             found[f"{algo}/{env_id}"] = (algo, env_id, overrides)
     # Options no shipped row sets, whose form changes: a linear cap-step schedule, and the uncapped weight.
     maze = found["maskable_capped_ppo/CappedGuardedMaze-v0"][2]
+    maze_row = yaml.safe_load((REPO / "hyperparams" / "maskable_capped_ppo.yml").read_text())["CappedGuardedMaze-v0"]
+    linear = {"cap_eta": f"lin_{float(maze_row['cap_eta'])}", "cap_eta_down": f"lin_{float(maze_row['cap_eta_down'])}"}
     found["maskable_capped_ppo/CappedGuardedMaze-v0+linear_cap_steps"] = (
-        "maskable_capped_ppo", "CappedGuardedMaze-v0", {**maze, "cap_eta_schedule": "linear"},
+        "maskable_capped_ppo", "CappedGuardedMaze-v0", {**maze, **linear},
     )  # fmt: skip
     found["capped_ppo/CappedAutonomousVehicle-v0+uncapped_weight"] = (
         "capped_ppo", "CappedAutonomousVehicle-v0", {**found["capped_ppo/CappedAutonomousVehicle-v0"][2], "uncapped_weight": 0.1},

@@ -6,23 +6,24 @@ import inspect
 import io
 import pathlib
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_cvar.common.capping import (
+    CapStep,
+    LinearCapStep,
     adjusted_rewards,
-    cap_step_scale,
+    cap_step,
     check_cap_eta_down,
-    check_cap_eta_down_steps,
-    check_cap_eta_schedule,
     check_cap_params,
     check_min_cap_estimate,
     check_uncapped_weight,
@@ -31,7 +32,7 @@ from sb3_cvar.common.capping import (
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardAdjustment
 from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
-from sb3_cvar.common.training import TrainingOptionsMixin
+from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
 from sb3_cvar.common.validation import check_raw_rewards, read_model_data
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 
@@ -49,9 +50,33 @@ _RISK_ARGUMENTS = (
     "min_cap_episode_step_limit",
     "uncapped_weight",
     "cap_eta_down",
-    "cap_eta_down_steps",
-    "cap_eta_schedule",
 )
+#: Arguments of earlier versions, and what replaced each (a model saved with them still loads, see ``load``).
+REMOVED_ARGUMENTS = {
+    "cap_eta_schedule": "cap_eta=LinearCapStep(eta) (RL Zoo: cap_eta: lin_<eta>), and cap_eta_down likewise",
+    "cap_eta_down_steps": "a schedule for cap_eta_down (a function of the progress remaining)",
+}
+
+
+def _check_removed(arguments: dict[str, Any], where: str) -> None:
+    for name, replacement in REMOVED_ARGUMENTS.items():
+        if name in arguments:
+            raise ValueError(f"{where}: {name} was removed; use {replacement}")
+
+
+def _translate_saved_schedules(data: dict[str, Any], path: Any) -> dict[str, Any]:
+    """The risk attributes of a model saved with ``cap_eta_schedule`` / ``cap_eta_down_steps``, in today's terms."""
+    translated = {}
+    if data.get("cap_eta_schedule", "constant") == "linear":
+        translated["cap_eta"] = LinearCapStep(data["cap_eta"])
+        if data.get("cap_eta_down") is not None:
+            translated["cap_eta_down"] = LinearCapStep(data["cap_eta_down"])
+    if data.get("cap_eta_down_steps") is not None:
+        raise ValueError(
+            f"{path}: saved with cap_eta_down_steps={data['cap_eta_down_steps']}, which was removed; load it with "
+            "cap_eta_down=<a schedule> (a function of the progress remaining) or cap_eta_down=None"
+        )
+    return translated
 
 
 class ReturnCappingMixin(EpisodeReturnMixin):
@@ -68,6 +93,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
     _vec_normalize_env: VecNormalize | None
     _last_episode_starts: np.ndarray | None
     verbose: int
+    num_timesteps: int
+    _total_timesteps: int
     _setup_model: Callable[[], None]
 
     def __init__(
@@ -82,24 +109,21 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         min_cap_episodes: int = 1000,
         min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
         uncapped_weight: float = 0.0,
-        cap_eta_down: float | None = None,
-        cap_eta_down_steps: int | None = None,
-        cap_eta_schedule: str = "constant",
+        cap_eta_down: CapStep | None = None,
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
+        _check_removed(ppo_kwargs, type(self).__name__)
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         uncapped_weight = check_uncapped_weight(uncapped_weight)
         cap_eta_down = check_cap_eta_down(cap_eta_down)
-        cap_eta_down_steps = check_cap_eta_down_steps(cap_eta_down_steps, cap_eta_down)
-        cap_eta_schedule = check_cap_eta_schedule(cap_eta_schedule)
         cap_eta, min_cap, initial_cap = check_cap_params(cap_eta, min_cap, initial_cap)
         check_min_cap_estimate(min_cap, initial_cap, min_cap_policy, min_cap_episodes)
         min_cap_episode_step_limit = check_episode_step_limit(min_cap_episode_step_limit, "min_cap_episode_step_limit")
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
         check_raw_rewards(self.env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
-        self.cap_eta = cap_eta
+        self.cap_eta: CapStep = cap_eta
         #: ``C^M``: a number, or ``"random"`` / ``"conservative"`` until estimated at the start of ``learn()``.
         self.min_cap: float | str = min_cap
         self.initial_cap = initial_cap
@@ -107,9 +131,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self.min_cap_episodes = int(min_cap_episodes)
         self.min_cap_episode_step_limit = min_cap_episode_step_limit
         self.uncapped_weight = uncapped_weight
-        self.cap_eta_down = cap_eta_down
-        self.cap_eta_down_steps = cap_eta_down_steps
-        self.cap_eta_schedule = cap_eta_schedule
+        self.cap_eta_down: CapStep | None = cap_eta_down
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = initial_cap if initial_cap is not None else (min_cap if isinstance(min_cap, float) else float("nan"))
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -181,10 +203,14 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         :param force_reset: As in SB3's ``load``.
         :param kwargs: Attributes to set on the loaded model: ``cvar_alpha``, ``cap_eta``, ``min_cap``,
             ``initial_cap``, ``min_cap_policy``, ``min_cap_episodes``, ``min_cap_episode_step_limit``,
-            ``uncapped_weight``, ``cap_eta_down``, ``cap_eta_down_steps``, ``cap_eta_schedule`` and any PPO attribute.
+            ``uncapped_weight``, ``cap_eta_down``, ``training_options`` and any PPO attribute. A model saved with the
+            removed ``cap_eta_schedule="linear"`` loads with :class:`~sb3_cvar.common.capping.LinearCapStep` steps.
         :return: The model.
+        :raises ValueError: For a removed argument, or a model saved with ``cap_eta_down_steps``.
         """
+        _check_removed(kwargs, f"{cls.__name__}.load")
         data = read_model_data(path, custom_objects, cls.__name__)
+        data = {**data, **_translate_saved_schedules(data, path)}
         resume = "cap" in data
         defaults = inspect.signature(ReturnCappingMixin.__init__).parameters
         merged = {key: kwargs.get(key, data.get(key, defaults[key].default)) for key in _RISK_ARGUMENTS}
@@ -203,9 +229,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         )
         merged["uncapped_weight"] = check_uncapped_weight(merged["uncapped_weight"])
         merged["cap_eta_down"] = check_cap_eta_down(merged["cap_eta_down"])
-        merged["cap_eta_down_steps"] = check_cap_eta_down_steps(merged["cap_eta_down_steps"], merged["cap_eta_down"])
-        merged["cap_eta_schedule"] = check_cap_eta_schedule(merged["cap_eta_schedule"])
-        for key in _RISK_ARGUMENTS:
+        for key in (*_RISK_ARGUMENTS, *REMOVED_ARGUMENTS):
             kwargs.pop(key, None)
         if not resume:
             kwargs.pop("cap", None)
@@ -219,6 +243,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             **kwargs,
         )
         model.__dict__.update(merged)
+        for key in REMOVED_ARGUMENTS:
+            model.__dict__.pop(key, None)
         if resume:
             if isinstance(model.min_cap, float):
                 model.cap = max(model.cap, model.min_cap)
@@ -258,14 +284,15 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             )
         assert isinstance(self.min_cap, float), "an estimated min_cap is resolved in _setup_learn"
         self.last_var = var(returns, self.cvar_alpha)
-        steps = self.cap_eta_down_steps
-        eta_down = self.cap_eta_down if steps is None or self.num_timesteps <= steps else None
-        scale = cap_step_scale(self.cap_eta_schedule, self.num_timesteps, self._total_timesteps)
-        eta = self.cap_eta * scale
-        self.cap = update_cap(self.cap, self.last_var, eta, self.min_cap, None if eta_down is None else eta_down * scale)
+        # SB3's progress remaining after this rollout (its own is updated only after collect_rollouts returns).
+        total = self._total_timesteps
+        progress = 1.0 if total <= 0 else min(max(1.0 - self.num_timesteps / total, 0.0), 1.0)
+        eta = cap_step(self.cap_eta, progress, "cap_eta")
+        eta_down = None if self.cap_eta_down is None else cap_step(self.cap_eta_down, progress, "cap_eta_down")
+        self.cap = update_cap(self.cap, self.last_var, eta, self.min_cap, eta_down)
 
 
-class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
+class CappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, PPO):
     """
     Return Capping: PPO on episode returns capped at ``C``, where ``C`` tracks the ``VaR_α`` of the current policy.
 
@@ -289,7 +316,9 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
     :param env: The environment to learn from (if registered in Gym, can be str). Its rewards must be raw:
         a ``VecNormalize`` with ``norm_reward=True`` is refused.
     :param cvar_alpha: CVaR level ``α`` of the objective, ``0 < α <= 1``.
-    :param cap_eta: Cap step size ``η``, ``0 < η <= 1``.
+    :param cap_eta: Cap step size ``η``, ``0 < η <= 1``, or a schedule: a function of the progress remaining (1 at the
+        start of ``learn()``, 0 at its end) returning a step in ``[0, 1]``, as SB3's ``learning_rate`` (e.g.
+        :class:`~sb3_cvar.common.capping.LinearCapStep`; RL Zoo: ``cap_eta: lin_0.2``).
     :param min_cap: Minimum cap ``C^M`` in raw return units (finite). Any policy's ``CVaR_α`` is a valid minimum
         (paper Section 4.2), e.g. that of a policy that does nothing. The default 0 suits envs whose
         do-nothing return is 0 (the betting game); set it for your env. Or ``"random"``: estimate it, before the
@@ -310,25 +339,80 @@ class CappedPPO(ReturnCappingMixin, TrainingOptionsMixin, PPO):
         A small ``ε`` breaks the capped objective's ties in favour of the higher uncapped mean, the same rule as
         :func:`sb3_cvar.exact.capped_optimum`: where every return is above the cap (a flat capped objective, e.g. an
         agent that never reaches the goal and never pays the guard while ``C`` sits at that return) the uncapped
-        return still orders the policies. Not in the paper; see ``benchmarks/results/study.md`` for what it does.
-    :param cap_eta_down: Step size ``η_down`` in ``(0, 1]`` used instead of ``η`` when ``VaR̂_α < C`` (the cap comes
-        down); ``None`` (the default, the paper's rule) uses ``η`` both ways. With ``initial_cap`` above a return
-        that many episodes share, ``cap_eta=1`` and a smaller ``cap_eta_down``, the cap takes a few updates to come
-        down to the VaR and then follows it up at once: an exit from such a plateau, where the capped objective and the
-        CVaR are flat (the reference code's continuous-maze guard; ``benchmarks/results/study.md``). Not in the paper.
-    :param cap_eta_down_steps: Env steps (``num_timesteps``) for which ``cap_eta_down`` applies: the cap updates after
-        rollouts that end at or before this many steps use it, later ones ``cap_eta`` both ways. ``None`` (the
-        default): all of training. An integer ``>= 1``, and only with a ``cap_eta_down``. A slow descent is an exit
-        from a plateau at the start of training; later, a cap that goes up faster than it comes down sits above the
-        batch VaR (by 0.1-0.35 on the reference guard's continuous maze), a less risk-averse objective. Not in the
-        paper.
-    :param cap_eta_schedule: ``"constant"`` (the default, the paper's rule): the cap steps ``η`` and ``η_down`` as
-        given. ``"linear"``: both are multiplied at each cap update by the progress remaining,
-        ``1 - num_timesteps / total_timesteps`` (the factor of RL Zoo's ``lin_`` learning rates), so they decay to 0
-        over ``learn()``'s budget and the cap settles, as a stochastic-approximation step size does. On the betting
-        game at p = 0.88 every cap above the optimal VaR is nearly a fixed point and the cap climbs past it while the
-        policy learns (``benchmarks/results/betting_gap.md``); a decaying step slows that climb. Not in the paper.
-    :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO` (``learning_rate``, ``n_steps``,
-        ``batch_size``, ``n_epochs``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef``, ``policy_kwargs``,
-        ``tensorboard_log``, ``verbose``, ``seed``, ``device``, ...), with PPO's defaults.
+        return still orders the policies. Not in the paper (results: ``benchmarks/RESULTS.md``).
+    :param cap_eta_down: Step size ``η_down`` in ``(0, 1]`` (or a schedule, as ``cap_eta``) used instead of ``η`` when
+        ``VaR̂_α < C`` (the cap comes down); ``None`` (the default, the paper's rule) uses ``η`` both ways. With
+        ``initial_cap`` above a return that many episodes share, ``cap_eta=1`` and a smaller ``cap_eta_down``, the cap
+        takes a few updates to come down to the VaR and then follows it up at once: an exit from a plateau where the
+        capped objective and the CVaR are flat. Not in the paper.
+    :param training_options: ``None`` (the default): SB3's ``PPO.train()``. Else a
+        :class:`~sb3_cvar.common.training.TrainingOptions`, or a mapping of some of its fields (an RL Zoo row's nested
+        ``training_options:`` key): the paper's reference code's PPO update (reward scale, advantage normalisation
+        and floor, GAE recomputed per epoch, Huber value loss, minibatches drawn with replacement).
+    :param learning_rate: As :class:`stable_baselines3.PPO`'s (a number or a schedule).
+    :param n_steps: As PPO's: steps per env copy per rollout (a rollout should finish several episodes).
+    :param batch_size: As PPO's.
+    :param n_epochs: As PPO's.
+    :param gamma: As PPO's (discounts the adjusted rewards).
+    :param gae_lambda: As PPO's.
+    :param clip_range: As PPO's.
+    :param clip_range_vf: As PPO's.
+    :param normalize_advantage: As PPO's.
+    :param ent_coef: As PPO's (change it during training with :class:`~sb3_cvar.callbacks.EntropyCoefficientSchedule`
+        or :class:`~sb3_cvar.callbacks.EntropyCoefficientOnCVaR`).
+    :param vf_coef: As PPO's.
+    :param max_grad_norm: As PPO's.
+    :param use_sde: As PPO's.
+    :param sde_sample_freq: As PPO's.
+    :param rollout_buffer_class: As PPO's.
+    :param rollout_buffer_kwargs: As PPO's.
+    :param target_kl: As PPO's.
+    :param stats_window_size: As PPO's.
+    :param tensorboard_log: As PPO's.
+    :param policy_kwargs: As PPO's.
+    :param verbose: As PPO's.
+    :param seed: As PPO's.
+    :param device: As PPO's.
+    :param _init_setup_model: As PPO's.
     """
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: GymEnv | str,
+        cvar_alpha: float = 0.2,
+        cap_eta: CapStep = 0.2,
+        min_cap: float | str = 0.0,
+        initial_cap: float | None = None,
+        min_cap_policy: Callable | BaseAlgorithm | None = None,
+        min_cap_episodes: int = 1000,
+        min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
+        uncapped_weight: float = 0.0,
+        cap_eta_down: CapStep | None = None,
+        training_options: TrainingOptions | Mapping[str, Any] | None = None,
+        learning_rate: float | Schedule = 3e-4,
+        n_steps: int = 2048,
+        batch_size: int = 64,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(**constructor_arguments(locals()))

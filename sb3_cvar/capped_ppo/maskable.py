@@ -2,15 +2,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import torch as th
 from sb3_contrib import MaskablePPO
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_cvar.capped_ppo.capped_ppo import ReturnCappingMixin
-from sb3_cvar.common.training import TrainingOptionsMixin
+from sb3_cvar.common.capping import CapStep
+from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
+from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT
 
 __all__ = ["MaskableCappedPPO"]
 
 
-class MaskableCappedPPO(ReturnCappingMixin, TrainingOptionsMixin, MaskablePPO):  # type: ignore[misc]  # learn() takes use_masking via **kwargs
+class MaskableCappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, MaskablePPO):  # type: ignore[misc]  # learn() takes use_masking via **kwargs
     """
     :class:`~sb3_cvar.CappedPPO` whose policy never takes an action the env's ``action_masks()`` forbids.
 
@@ -33,7 +43,66 @@ class MaskableCappedPPO(ReturnCappingMixin, TrainingOptionsMixin, MaskablePPO): 
     :param min_cap_episode_step_limit: See :class:`~sb3_cvar.CappedPPO`.
     :param uncapped_weight: See :class:`~sb3_cvar.CappedPPO`.
     :param cap_eta_down: See :class:`~sb3_cvar.CappedPPO`.
-    :param cap_eta_down_steps: See :class:`~sb3_cvar.CappedPPO`.
-    :param cap_eta_schedule: See :class:`~sb3_cvar.CappedPPO`.
-    :param ppo_kwargs: Every other argument of :class:`sb3_contrib.MaskablePPO`, with its defaults.
+    :param training_options: See :class:`~sb3_cvar.CappedPPO` (sb3-contrib's ``MaskablePPO.train()`` without them).
+    :param learning_rate: As :class:`sb3_contrib.MaskablePPO`'s, and every argument below.
+    :param n_steps: As MaskablePPO's.
+    :param batch_size: As MaskablePPO's.
+    :param n_epochs: As MaskablePPO's.
+    :param gamma: As MaskablePPO's.
+    :param gae_lambda: As MaskablePPO's.
+    :param clip_range: As MaskablePPO's.
+    :param clip_range_vf: As MaskablePPO's.
+    :param normalize_advantage: As MaskablePPO's.
+    :param ent_coef: As MaskablePPO's.
+    :param vf_coef: As MaskablePPO's.
+    :param max_grad_norm: As MaskablePPO's.
+    :param rollout_buffer_class: As MaskablePPO's.
+    :param rollout_buffer_kwargs: As MaskablePPO's.
+    :param target_kl: As MaskablePPO's.
+    :param stats_window_size: As MaskablePPO's.
+    :param tensorboard_log: As MaskablePPO's.
+    :param policy_kwargs: As MaskablePPO's.
+    :param verbose: As MaskablePPO's.
+    :param seed: As MaskablePPO's.
+    :param device: As MaskablePPO's.
+    :param _init_setup_model: As MaskablePPO's.
     """
+
+    def __init__(
+        self,
+        policy: str | type[MaskableActorCriticPolicy],
+        env: GymEnv | str,
+        cvar_alpha: float = 0.2,
+        cap_eta: CapStep = 0.2,
+        min_cap: float | str = 0.0,
+        initial_cap: float | None = None,
+        min_cap_policy: Callable | BaseAlgorithm | None = None,
+        min_cap_episodes: int = 1000,
+        min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
+        uncapped_weight: float = 0.0,
+        cap_eta_down: CapStep | None = None,
+        training_options: TrainingOptions | Mapping[str, Any] | None = None,
+        learning_rate: float | Schedule = 3e-4,
+        n_steps: int = 2048,
+        batch_size: int | None = 64,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(**constructor_arguments(locals()))

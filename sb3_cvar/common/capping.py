@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -10,13 +11,12 @@ import numpy as np
 from sb3_cvar.common.validation import is_positive_int
 
 __all__ = [
-    "CAP_ETA_SCHEDULES",
     "MIN_CAP_ESTIMATES",
+    "CapStep",
+    "LinearCapStep",
     "adjusted_rewards",
-    "cap_step_scale",
+    "cap_step",
     "check_cap_eta_down",
-    "check_cap_eta_down_steps",
-    "check_cap_eta_schedule",
     "check_cap_params",
     "check_min_cap_estimate",
     "check_uncapped_weight",
@@ -26,8 +26,32 @@ __all__ = [
 #: The string values ``min_cap`` accepts besides a number (see :mod:`sb3_cvar.common.min_cap`).
 MIN_CAP_ESTIMATES = ("random", "conservative")
 
-#: The values ``cap_eta_schedule`` accepts: the steps as given, or decayed linearly to 0 over training.
-CAP_ETA_SCHEDULES = ("constant", "linear")
+#: A cap step size: a number in ``(0, 1]``, or an SB3 schedule (a function of the progress remaining, 1 -> 0).
+CapStep = float | Callable[[float], float]
+
+
+class LinearCapStep:
+    """
+    A cap step that decays linearly to 0 over ``learn()``: ``progress_remaining * initial`` (RL Zoo's ``lin_``
+    schedules; ``cap_eta: lin_0.2`` in a zoo row). A class rather than a closure so that a model saved with it loads.
+
+    :param initial: The step at the start of training, in ``(0, 1]``.
+    """
+
+    def __init__(self, initial: float) -> None:
+        self.initial = _step_size(initial, "LinearCapStep's initial")
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"LinearCapStep({self.initial!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, LinearCapStep) and other.initial == self.initial
+
+    def __hash__(self) -> int:
+        return hash(("LinearCapStep", self.initial))
 
 
 def adjusted_rewards(
@@ -84,60 +108,45 @@ def update_cap(cap: float, var_estimate: float, cap_eta: float, min_cap: float, 
     return float(max(cap + eta * (var_estimate - cap), min_cap))
 
 
-def check_cap_eta_down(value: Any) -> float | None:
+def check_cap_eta_down(value: Any) -> CapStep | None:
     """
-    :param value: ``cap_eta_down``: ``None``, or a number in ``(0, 1]``.
-    :return: The value as a float (or ``None``).
+    :param value: ``cap_eta_down``: ``None``, a number in ``(0, 1]``, or a schedule (see :func:`cap_step`).
+    :return: The value (a number as a float).
     :raises ValueError: Naming the parameter and its accepted range.
     """
-    return None if value is None else _step_size(value, "cap_eta_down", "None or ")
+    return None if value is None else _cap_step(value, "cap_eta_down", "None, a schedule or ")
 
 
-def check_cap_eta_schedule(value: Any) -> str:
+def cap_step(step: CapStep, progress_remaining: float, name: str) -> float:
     """
-    :param value: ``cap_eta_schedule``: one of :data:`CAP_ETA_SCHEDULES`.
-    :return: The value.
-    :raises ValueError: Naming the parameter and the accepted values.
+    The cap step size at one cap update.
+
+    :param step: A number, or an SB3 schedule: a function of the progress remaining (1 at the start of ``learn()``,
+        0 at its end; e.g. RL Zoo's ``lin_0.2`` rows give ``progress_remaining * 0.2``).
+    :param progress_remaining: ``1 - num_timesteps / total_timesteps`` after the rollout, clipped to ``[0, 1]``.
+    :param name: The parameter's name, for the error.
+    :return: The step size.
+    :raises ValueError: If a schedule's value is not a number in ``[0, 1]`` (0 only from a schedule: a step that has
+        decayed to nothing keeps the cap).
     """
-    if not isinstance(value, str) or value not in CAP_ETA_SCHEDULES:
-        raise ValueError(f"cap_eta_schedule must be one of {CAP_ETA_SCHEDULES}, got {value!r}")
-    return value
+    if not callable(step):
+        return step
+    value = step(progress_remaining)
+    try:
+        eta = float(value)
+    except (TypeError, ValueError):
+        eta = math.nan
+    if not 0.0 <= eta <= 1.0:
+        raise ValueError(f"{name}'s schedule must return a number in [0, 1], got {value!r} at progress {progress_remaining}")
+    return eta
 
 
-def cap_step_scale(schedule: str, num_timesteps: int, total_timesteps: int) -> float:
-    """
-    The factor a ``cap_eta_schedule`` applies to the cap steps ``η`` and ``η_down`` at a cap update.
-
-    ``"linear"`` is SB3's progress remaining, ``1 - num_timesteps / total_timesteps`` (the factor RL Zoo's ``lin_``
-    learning rates use), clipped to ``[0, 1]``: 1 at the start of training, 0 at its end.
-
-    :param schedule: ``"constant"`` (the factor is 1) or ``"linear"``.
-    :param num_timesteps: Env steps so far (the model's ``num_timesteps`` at the update).
-    :param total_timesteps: The training's total env steps (the model's ``_total_timesteps``).
-    :return: The factor, in ``[0, 1]``.
-    """
-    if schedule == "constant" or total_timesteps <= 0:
-        return 1.0
-    return min(max(1.0 - num_timesteps / total_timesteps, 0.0), 1.0)
-
-
-def check_cap_eta_down_steps(value: Any, cap_eta_down: float | None) -> int | None:
-    """
-    :param value: ``cap_eta_down_steps``: ``None``, or an integer ``>= 1`` (env steps).
-    :param cap_eta_down: The checked ``cap_eta_down`` it limits; it must not be ``None`` when ``value`` is given.
-    :return: The value as an int (or ``None``).
-    :raises ValueError: Naming the parameter and its accepted range, or the missing ``cap_eta_down``.
-    """
-    if value is None:
-        return None
-    if not is_positive_int(value):
-        raise ValueError(f"cap_eta_down_steps must be None or an integer >= 1 (env steps), got {value!r}")
-    if cap_eta_down is None:
-        raise ValueError(
-            f"cap_eta_down_steps={value!r} limits cap_eta_down, which is None (the paper's rule, cap_eta both ways): "
-            "give cap_eta_down too, or leave cap_eta_down_steps None"
-        )
-    return int(value)
+def _cap_step(value: Any, name: str, alternatives: str = "a schedule or ") -> CapStep:
+    """A cap step: a schedule (checked at progress 1), or a number in ``(0, 1]`` as a float."""
+    if callable(value):
+        cap_step(value, 1.0, name)
+        return value
+    return _step_size(value, name, alternatives)
 
 
 def _step_size(value: Any, name: str, alternatives: str = "") -> float:
@@ -161,17 +170,17 @@ def _finite(value: Any, name: str) -> float:
     return number
 
 
-def check_cap_params(cap_eta: Any, min_cap: Any, initial_cap: Any) -> tuple[float, Any, Any]:
+def check_cap_params(cap_eta: Any, min_cap: Any, initial_cap: Any) -> tuple[CapStep, Any, Any]:
     """
     Validate Return Capping's constructor arguments.
 
-    :param cap_eta: Cap step size, ``0 < cap_eta <= 1``.
+    :param cap_eta: Cap step size, ``0 < cap_eta <= 1``, or a schedule (see :func:`cap_step`).
     :param min_cap: Minimum cap, finite, or one of ``MIN_CAP_ESTIMATES`` (returned unchanged).
     :param initial_cap: Initial cap, finite and ``>= min_cap``, or ``None`` for ``min_cap``.
     :return: ``(cap_eta, min_cap, initial_cap)``, numbers as floats.
     :raises ValueError: Naming the offending parameter and its accepted range.
     """
-    eta = _step_size(cap_eta, "cap_eta")
+    eta = _cap_step(cap_eta, "cap_eta")
     if isinstance(min_cap, str) and min_cap in MIN_CAP_ESTIMATES:
         return eta, min_cap, None if initial_cap is None else _finite(initial_cap, "initial_cap")
     if isinstance(min_cap, str):

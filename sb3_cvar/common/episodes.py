@@ -224,6 +224,9 @@ class EpisodeReturnMixin:
     cvar_alpha: float
     episode_returns: EpisodeReturns | None
     last_batch_cvar: float
+    #: The PPO update's options (:class:`~sb3_cvar.common.training.TrainingOptions`), whose ``reward_scale`` applies to
+    #: the rewards handed to the algorithm; ``None`` (and for algorithms without options): raw rewards.
+    training_options: Any = None
     _recorder_venv: EpisodeRecorderVecEnv | None
     # Provided by BaseAlgorithm.
     env: VecEnv | None
@@ -235,6 +238,14 @@ class EpisodeReturnMixin:
         self._recorder_venv = None
         # CVaR_α of the last rollout's finished episodes (uncapped; NaN before the first, or when none finished).
         self.last_batch_cvar = math.nan
+
+    def rollout_batch_cvar(self) -> float:
+        """
+        :return: ``CVaR_α`` of the uncapped returns of the episodes that have finished in the rollout being collected
+            (after it: in the last rollout), the paper's training-batch metric; NaN if none has.
+        """
+        returns = self.episode_returns.finished_returns if self.episode_returns is not None else np.empty(0)
+        return cvar(returns, self.cvar_alpha) if len(returns) > 0 else math.nan
 
     def _reward_adjustment(self) -> RewardAdjustment | None:
         """:return: The per-step reward adjustment for the next rollout, or ``None`` to keep raw rewards."""
@@ -327,7 +338,7 @@ class EpisodeReturnMixin:
         if recorder is None or recorder.venv is not env or recorder.episodes is not self.episode_returns:
             recorder = self._recorder_venv = EpisodeRecorderVecEnv(env, self.episode_returns)
         recorder.adjustment = self._reward_adjustment()
-        recorder.reward_scale = float(getattr(self, "reward_scale", 1.0))
+        recorder.reward_scale = 1.0 if self.training_options is None else self.training_options.reward_scale
         if self.episode_returns.total_steps == 0:
             _check_finite_observation(self._last_obs, "at reset")
         self.episode_returns.begin_rollout()
@@ -337,7 +348,7 @@ class EpisodeReturnMixin:
             return False
         returns = self.episode_returns.finished_returns
         self.logger.record("rollout/n_episodes", len(returns))
-        self.last_batch_cvar = cvar(returns, self.cvar_alpha) if len(returns) > 0 else math.nan
+        self.last_batch_cvar = self.rollout_batch_cvar()
         if len(returns) > 0:
             self.logger.record("rollout/var", var(returns, self.cvar_alpha))
             self.logger.record("rollout/cvar", self.last_batch_cvar)

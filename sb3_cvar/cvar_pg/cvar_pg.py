@@ -38,7 +38,6 @@ __all__ = [
 ]
 
 
-
 class EpisodeWeights(NamedTuple):
     """
     The per-transition factors of Equation 6 for one rollout.
@@ -370,4 +369,3 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
-

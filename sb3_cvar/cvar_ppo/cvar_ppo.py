@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_cvar.common.buffers import (
     MaskedDictRolloutBuffer,
@@ -19,11 +22,10 @@ from sb3_cvar.common.buffers import (
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
-from sb3_cvar.common.training import TrainingOptionsMixin
+from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
 from sb3_cvar.common.validation import check_raw_rewards
 
 __all__ = ["CVaRPPO", "CVaRPPOMixin", "worst_episode_mask"]
-
 
 
 def worst_episode_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> np.ndarray:
@@ -112,7 +114,7 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         super().train()  # type: ignore[misc]
 
 
-class CVaRPPO(CVaRPPOMixin, TrainingOptionsMixin, PPO):  # type: ignore[misc]
+class CVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, PPO):  # type: ignore[misc]
     """
     CVaR-PPO: the PPO clipped objective (policy and value loss) over the transitions of the worst-α episodes only.
 
@@ -129,6 +131,64 @@ class CVaRPPO(CVaRPPOMixin, TrainingOptionsMixin, PPO):  # type: ignore[misc]
     :param policy: The policy model to use (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``, ...).
     :param env: The environment to learn from (if registered in Gym, can be str). Rewards must be raw.
     :param cvar_alpha: CVaR level ``α``, ``0 < α <= 1``.
-    :param ppo_kwargs: Every other argument of :class:`stable_baselines3.PPO`, with PPO's defaults.
-        ``rollout_buffer_class`` must be a masked buffer if given (defaults to the right one).
+    :param training_options: As :class:`~sb3_cvar.CappedPPO`'s: ``None`` for SB3's ``PPO.train()`` (on the selected
+        transitions), or the reference code's update (a :class:`~sb3_cvar.common.training.TrainingOptions` or a
+        mapping of its fields).
+    :param learning_rate: As PPO's.
+    :param n_steps: As PPO's.
+    :param batch_size: As PPO's.
+    :param n_epochs: As PPO's.
+    :param gamma: As PPO's.
+    :param gae_lambda: As PPO's.
+    :param clip_range: As PPO's.
+    :param clip_range_vf: As PPO's.
+    :param normalize_advantage: As PPO's.
+    :param ent_coef: As PPO's.
+    :param vf_coef: As PPO's.
+    :param max_grad_norm: As PPO's.
+    :param use_sde: As PPO's.
+    :param sde_sample_freq: As PPO's.
+    :param rollout_buffer_class: As PPO's, and it must be a selection buffer if given (defaults to the right one).
+    :param rollout_buffer_kwargs: As PPO's.
+    :param target_kl: As PPO's.
+    :param stats_window_size: As PPO's.
+    :param tensorboard_log: As PPO's.
+    :param policy_kwargs: As PPO's.
+    :param verbose: As PPO's.
+    :param seed: As PPO's.
+    :param device: As PPO's.
+    :param _init_setup_model: As PPO's.
     """
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: GymEnv | str,
+        cvar_alpha: float = 0.2,
+        training_options: TrainingOptions | Mapping[str, Any] | None = None,
+        learning_rate: float | Schedule = 3e-4,
+        n_steps: int = 2048,
+        batch_size: int = 64,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(**constructor_arguments(locals()))

@@ -20,7 +20,6 @@ from sb3_cvar.cvar_pg.cvar_pg import CVaRPG
 __all__ = ["MixCVaRPG", "MixturePolicy", "RiskNeutralPolicy", "load_risk_neutral_policy"]
 
 
-
 class MixturePolicy(ActorCriticPolicy):
     """
     The MIX policy ``π(a|s) = w(s) π_θ(a|s) + (1 - w(s)) π_rn(a|s)`` for a ``Discrete`` action space.
