@@ -12,6 +12,10 @@ Commands::
     python -m benchmarks.evaluate collect     # results/evaluation.csv, evaluation_curves.csv, evaluation.md
     python -m benchmarks.evaluate list        # the rows, their criteria and the blocks each has used
 
+The committed ``results/evaluation.csv`` and ``evaluation_curves.csv`` are the record of finished runs: a run they
+hold as done is never run again (its folder under ``benchmarks/blocks/`` may be on another machine), and ``collect``
+keeps their rows for runs whose folders are not here.
+
 ``run`` records the block in ``results/blocks.json`` before its first run: the row's YAML entry as it was, its
 hash and the commit. Resuming a block whose row has changed since is an error (a revised row takes the next block);
 so is a block below 1000. Runs are ordinary ``benchmarks.run_grid`` runs under ``benchmarks/blocks/``; rows whose
@@ -121,6 +125,27 @@ def blocks_dir() -> Path:
     return BLOCKS_DIR
 
 
+def recorded_runs(results_dir: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    The finished runs of the committed record (``evaluation.csv``'s ``status == "done"`` rows) and their curves.
+
+    :param results_dir: Folder of the committed results (default: ``benchmarks/results``).
+    :return: ``(evaluation, curves)``, empty frames when there is no record yet.
+    """
+    results_dir = RESULTS_DIR if results_dir is None else results_dir
+    paths = results_dir / "evaluation.csv", results_dir / "evaluation_curves.csv"
+    evaluation, curves = (pd.read_csv(path) if path.is_file() else pd.DataFrame() for path in paths)
+    if evaluation.empty:
+        return evaluation, curves
+    return evaluation[evaluation["status"] == "done"].reset_index(drop=True), curves
+
+
+def _recorded_keys(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
+    if recorded.empty:
+        return set()
+    return {(str(r), int(b), int(s)) for r, b, s in zip(recorded["row"], recorded["block"], recorded["seed"], strict=True)}
+
+
 def _git_commit() -> str:
     out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=False)
     return out.stdout.strip() or "unknown"
@@ -148,7 +173,11 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
         latest = mine[-1]
         if latest["yaml_hash"] == row_hash(entry_now):
             block = latest["block"]  # the frozen row has its block: resume it (or nothing left to do)
-        elif not all(is_done(row.run(seed), blocks_dir()) for seed in latest["seeds"]):
+        elif not all(
+            is_done(row.run(seed), blocks_dir())
+            or (row.name, latest["block"], seed) in _recorded_keys(recorded_runs(path.parent)[0])
+            for seed in latest["seeds"]
+        ):
             raise ValueError(
                 f"{row.name}: hyperparams/{row.algo}.yml's {row.env} row has changed while its block "
                 f"{latest['block']} is unfinished; finish that block with the row it started with, or start the "
@@ -202,15 +231,23 @@ def type_value(value: object) -> object:
     return value
 
 
-def collect(manifest: Sequence[dict], runs_dir: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+def collect(
+    manifest: Sequence[dict],
+    runs_dir: Path | None = None,
+    recorded: tuple[pd.DataFrame, pd.DataFrame] | None = None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """
     One row per run of every started block (unfinished runs with ``status`` ``"not run"``), and the curves.
 
     :param manifest: The started blocks.
     :param runs_dir: Root of the blocks' runs (default: ``benchmarks/blocks``).
+    :param recorded: ``(evaluation, curves)`` of runs finished elsewhere (``recorded_runs()``), used for a run whose
+        folder is not under ``runs_dir``; ``None``: none.
     :return: ``(evaluation, curves)``.
     """
     runs_dir = blocks_dir() if runs_dir is None else runs_dir
+    recorded_rows, recorded_curves = recorded if recorded is not None else (pd.DataFrame(), pd.DataFrame())
+    recorded_keys = _recorded_keys(recorded_rows)
     rows, curves = [], []
     for entry in manifest:
         row = ROWS[entry["row"]]
@@ -222,6 +259,13 @@ def collect(manifest: Sequence[dict], runs_dir: Path | None = None) -> tuple[pd.
             folder = run.directory(runs_dir)
             done = json.loads((folder / "done.json").read_text()) if is_done(run, runs_dir) else None
             analysed = analyse_run(RunLogs(folder, row.env, row.algo, run.variant, seed, done)) if done else None
+            if analysed is None and (row.name, entry["block"], seed) in recorded_keys:
+                mine = (recorded_rows["row"] == row.name) & (recorded_rows["block"] == entry["block"])
+                rows.append(recorded_rows[mine & (recorded_rows["seed"] == seed)].iloc[0].to_dict())
+                if not recorded_curves.empty:
+                    same = (recorded_curves["row"] == row.name) & (recorded_curves["block"] == entry["block"])
+                    curves.append(recorded_curves[same & (recorded_curves["seed"] == seed)])
+                continue
             if analysed is None:
                 rows.append({**base, "status": "not run"})
                 continue
@@ -237,8 +281,9 @@ def collect(manifest: Sequence[dict], runs_dir: Path | None = None) -> tuple[pd.
                 "exact_cvar_best_model": _exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha),
                 "optimum": summary["optimum"], "cpu_time_s": done.get("cpu_time_s", math.nan),
             })  # fmt: skip
-            curves.append(curve.assign(row=row.name, block=entry["block"])[["row", "block", "seed", "update",
-                                                                            "env_steps", "batch_cvar"]])
+            curves.append(
+                curve.assign(row=row.name, block=entry["block"])[["row", "block", "seed", "update", "env_steps", "batch_cvar"]]
+            )
     evaluation = pd.DataFrame(rows)
     curve_frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
     return evaluation, curve_frame
@@ -254,7 +299,13 @@ def _run(args: argparse.Namespace) -> int:
         entry = start_block(row, args.block, args.size)
         runs = [row.run(seed) for seed in entry["seeds"]]
         print(f"{name}: block {entry['block']} (seeds {entry['seeds'][0]}-{entry['seeds'][-1]}, row {entry['yaml_hash']})")
-        todo += [(row, run) for run in runs if not is_done(run, blocks_dir())]
+        recorded = _recorded_keys(recorded_runs(MANIFEST.parent)[0])
+        elsewhere = [
+            run.seed for run in runs if (name, entry["block"], run.seed) in recorded and not is_done(run, blocks_dir())
+        ]
+        if elsewhere:
+            print(f"{name}: seeds {elsewhere} are done in results/evaluation.csv (run elsewhere); not run again")
+        todo += [(row, run) for run in runs if not is_done(run, blocks_dir()) and run.seed not in elsewhere]
     # Seed by seed across rows, so that a stopped session leaves every row part-way rather than one row untouched.
     todo.sort(key=lambda item: item[1].seed)
     print(f"{len(todo)} runs to do with {args.workers} workers", flush=True)
@@ -274,9 +325,7 @@ def _run(args: argparse.Namespace) -> int:
         run_on_ray([run for _, run in todo], blocks_dir(), args.ray, args.n_timesteps, (), freqs, on_result=report)
         return 1 if failures else 0
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = {
-            pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): run for row, run in todo
-        }
+        futures = {pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): run for row, run in todo}
         for future in as_completed(futures):
             report(futures[future], future.result())
     return 1 if failures else 0
@@ -291,7 +340,7 @@ def write_outputs(results_dir: Path | None = None) -> pd.DataFrame:
     """
     results_dir = RESULTS_DIR if results_dir is None else results_dir
     manifest = read_manifest(results_dir / "blocks.json")
-    evaluation, curves = collect(manifest)
+    evaluation, curves = collect(manifest, recorded=recorded_runs(results_dir))
     evaluation.to_csv(results_dir / "evaluation.csv", index=False)
     curves.to_csv(results_dir / "evaluation_curves.csv", index=False, float_format="%.4f")
     table = summarise(evaluation, manifest)

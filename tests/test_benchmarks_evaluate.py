@@ -168,3 +168,24 @@ def test_a_block_runs_on_ray(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     assert evaluate.main(["run", "--rows", "discrete_maze", "-n", "1000", "--ray", "local"]) == 0
     evaluation, _ = evaluate.collect(evaluate.read_manifest())
     assert list(evaluation["seed"]) == list(range(1000, 1010)) and set(evaluation["status"]) == {"done"}
+
+
+def test_runs_recorded_elsewhere_are_kept_and_not_rerun(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A block half run on another machine: its folders are gone, the committed evaluation.csv holds its runs.
+    row = evaluate.ROWS["discrete_maze_masked"]
+    monkeypatch.setattr(evaluate, "BLOCKS_DIR", tmp_path / "blocks")
+    monkeypatch.setattr(evaluate, "RESULTS_DIR", tmp_path / "results")
+    monkeypatch.setattr(evaluate, "MANIFEST", tmp_path / "results" / "blocks.json")
+    entry = evaluate.start_block(row, None)
+    recorded = _evaluation(row.name, [-4.0, -38.0]).assign(env=row.env, algo=row.algo)
+    recorded.to_csv(tmp_path / "results" / "evaluation.csv", index=False)
+    curves = pd.DataFrame({"row": row.name, "block": 1000, "seed": [1000, 1000, 1001], "update": [1, 2, 1],
+                           "env_steps": [1000, 2000, 1000], "batch_cvar": [-9.0, -4.0, -38.0]})  # fmt: skip
+    curves.to_csv(tmp_path / "results" / "evaluation_curves.csv", index=False)
+    evaluation, kept = evaluate.collect([entry], recorded=evaluate.recorded_runs())
+    assert list(evaluation["status"]) == ["done", "done"] + ["not run"] * 8
+    assert list(evaluation["last10_batch_cvar"][:2]) == [-4.0, -38.0] and len(kept) == 3
+    ran: list[int] = []
+    monkeypatch.setattr(evaluate, "run_one", lambda run, *args: ran.append(run.seed) or {"returncode": 0, "wall_time_s": 0})
+    assert evaluate.main(["run", "--rows", row.name, "--workers", "1"]) == 0
+    assert sorted(ran) == list(range(1002, 1010))  # the recorded seeds are not run again
