@@ -113,12 +113,16 @@ def run(arm: Arm, seeds: Sequence[int], workers: int = 2, screen_dir: Path | Non
     return sum(record.get("returncode") not in (0, None) for record in records)
 
 
-def collect(screen_dir: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+def collect(
+    screen_dir: Path | None = None, recorded: tuple[pd.DataFrame, pd.DataFrame] | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """
     Every finished screen run: one row per run (``arm, row, env, algo, variant, seed, last10_batch_cvar, ...``) and
     the per-update curves.
 
     :param screen_dir: Root of the screens' runs (default: ``benchmarks/screen``).
+    :param recorded: ``(screens, curves)`` committed before (``results/screens.csv``, ``screen_curves.csv``): their
+        runs whose folders are not here (run on another machine) are kept; ``None``: none.
     """
     root = SCREEN_DIR if screen_dir is None else screen_dir
     summaries, curves = [], []
@@ -132,10 +136,26 @@ def collect(screen_dir: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]
         summary = summary[summary["algo"] == ROWS[arm.row].algo]
         summaries.append(summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= threshold))
         curves.append(curve.assign(arm=arm.name)[["arm", "seed", "update", "env_steps", "batch_cvar"]])
-    if not summaries:
-        return pd.DataFrame(), pd.DataFrame()
     columns = ["arm", "row", "env", "algo", "variant", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar"]
-    return pd.concat(summaries)[[*columns, "success"]], pd.concat(curves, ignore_index=True)
+    fresh = pd.concat(summaries)[[*columns, "success"]] if summaries else pd.DataFrame(columns=[*columns, "success"])
+    fresh_curves = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
+    old, old_curves = recorded if recorded is not None else (pd.DataFrame(), pd.DataFrame())
+    if old.empty:
+        return fresh, fresh_curves
+    here = set(zip(fresh["arm"], fresh["seed"], strict=True))
+    keep = [(arm, seed) not in here for arm, seed in zip(old["arm"], old["seed"], strict=True)]
+    keep_curves = [(arm, seed) not in here for arm, seed in zip(old_curves["arm"], old_curves["seed"], strict=True)]
+    order = {name: index for index, name in enumerate(ARMS)}  # the arms in the order they were written
+
+    def in_order(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+        frame = frame.assign(_order=frame["arm"].map(order)).sort_values(["_order", *keys], kind="stable")
+        return frame.drop(columns="_order").reset_index(drop=True)
+
+    def joined(*frames: pd.DataFrame) -> pd.DataFrame:
+        return pd.concat([frame for frame in frames if not frame.empty], ignore_index=True)
+
+    summary = in_order(joined(old[keep], fresh), ["seed"])
+    return summary, in_order(joined(old_curves[keep_curves], fresh_curves), ["seed", "update"])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -154,7 +174,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "run":
         return 1 if run(ARMS[args.arm], args.seeds, args.workers) else 0
-    summary, curves = collect()
+    paths = RESULTS_DIR / "screens.csv", RESULTS_DIR / "screen_curves.csv"
+    summary, curves = collect(recorded=tuple(pd.read_csv(p) if p.is_file() else pd.DataFrame() for p in paths))
     summary.to_csv(RESULTS_DIR / "screens.csv", index=False)
     curves.to_csv(RESULTS_DIR / "screen_curves.csv", index=False, float_format="%.4f")
     for (arm, row), group in summary.groupby(["arm", "row"], sort=False):

@@ -1,0 +1,31 @@
+"""Screens (``benchmarks.screen``): selection seeds only, and a committed record that survives a new machine."""
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks import screen
+
+
+def _screens(arm: str, seeds: list[int], value: float) -> pd.DataFrame:
+    return pd.DataFrame({"arm": arm, "row": "discrete_maze", "env": "CappedGuardedMazeDiscrete-v0",
+                         "algo": "capped_ppo", "variant": "default", "seed": seeds, "env_steps": 100000,
+                         "last10_batch_cvar": value, "final_batch_cvar": value, "success": value > -4.4})  # fmt: skip
+
+
+def test_screens_refuse_evaluation_seeds(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"selection seeds in \[0, 1000\)"):
+        screen.run(screen.ARMS["ff_eps_nomask"], [999, 1000], screen_dir=tmp_path)
+
+
+def test_collect_keeps_the_committed_record_of_runs_made_elsewhere(tmp_path: Path) -> None:
+    # Two arms committed in ARMS order; no run folder is here: the record comes back unchanged.
+    old = pd.concat([_screens("ff_eps", [300, 301], -4.0), _screens("ff_eps_nomask", [300], -38.0)], ignore_index=True)
+    curves = pd.DataFrame({"arm": ["ff_eps", "ff_eps", "ff_eps_nomask"], "seed": [300, 301, 300], "update": 1,
+                           "env_steps": 1000, "batch_cvar": [-9.0, -8.0, -40.0]})  # fmt: skip
+    summary, kept = screen.collect(tmp_path, recorded=(old, curves))
+    pd.testing.assert_frame_equal(summary, old)
+    pd.testing.assert_frame_equal(kept, curves)
+    # Without the record, nothing: the folders alone are not the record.
+    assert screen.collect(tmp_path)[0].empty
