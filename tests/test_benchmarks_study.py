@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import inspect
 import json
 from pathlib import Path
@@ -52,6 +53,18 @@ def test_arm_params_name_real_constructor_arguments() -> None:
     for _, params in ARMS.values():
         for item in params:
             assert item.split(":", 1)[0] in known, item
+
+
+#: SHA-256 of the arms (names, order, descriptions, ``-params``) as JSON. A refactor must not change it; adding or
+#: changing an arm does, on purpose: then update it with the change.
+ARMS_SHA256 = "a7268c9a5bd1c56ff0b79335fa6fd62e98fdde2c55df3d6393a755e3e8de932b"
+
+
+def test_arms_are_unchanged() -> None:
+    # Issue 27 moved the arms out of benchmarks/study.py into benchmarks/study_arms.py: same 76 arms, in the same order
+    # (the one --arms all runs), with the same items.
+    digest = hashlib.sha256(json.dumps(ARMS, ensure_ascii=False).encode()).hexdigest()
+    assert digest == ARMS_SHA256
 
 
 def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None:
@@ -160,6 +173,7 @@ def test_study_writes_its_tables_after_every_finished_run(tmp_path: Path, monkey
     # A machine stopped mid-study must lose only the runs in progress: with --update-results the committed tables are
     # rewritten after each finished run, not once at the end.
     import benchmarks.study as study
+    import benchmarks.study_report as study_report
 
     pd.DataFrame([_study_row("x", 0, 1.0)]).to_csv(tmp_path / "study.csv", index=False)
     finished: list[pd.DataFrame] = []
@@ -184,8 +198,10 @@ def test_study_writes_its_tables_after_every_finished_run(tmp_path: Path, monkey
     monkeypatch.setattr(study, "RESULTS_DIR", tmp_path)
     monkeypatch.setattr(study, "run_one", fake_run_one)
     monkeypatch.setattr(study, "is_done", lambda *args: False)
-    monkeypatch.setattr(study, "study_tables", on_disk)
-    monkeypatch.setattr(study, "collapses", lambda *args: pd.DataFrame())
+    # write_tables (benchmarks.study_report) looks these up in its own module.
+    monkeypatch.setattr(study_report, "RESULTS_DIR", tmp_path)
+    monkeypatch.setattr(study_report, "study_tables", on_disk)
+    monkeypatch.setattr(study_report, "collapses", lambda *args: pd.DataFrame())
     monkeypatch.setattr(study, "write_tables", recording_write)
     argv = ["--envs", "CappedBetting-v0", "--arms", "eta_1", "--seeds", "0", "1", "--workers", "1", "--update-results"]
     assert study.main(argv) == 0
