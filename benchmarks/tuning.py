@@ -6,7 +6,7 @@
    also seeds the sampler, so one seed for all would repeat one trial) against the same storage, until the study
    holds ``--n-trials`` finished (complete or pruned) trials or the wall-clock limit (``--time-limit`` minutes from
    the start, or ``--stop-at HH:MM`` UTC) passes; no trial is launched after it, so a partial study is still a result.
-   Each trial's value is the CVaR_0.2 of its stochastic evaluation episodes (:mod:`sb3_cvar.tuning`).
+   Each trial's value is the CVaR_0.2 of its stochastic evaluation episodes (:mod:`sb3_cvar.zoo.tuning`).
    Resumable: trials already in the study count.
 2. **Replay.** The best trial's hyperparameters (``--trial-id``) and the shipped YAML row are trained at the same
    100k-step budget for the same seeds (``benchmarks.run_grid`` runs under ``benchmarks/runs/tuning/replay/``; finished

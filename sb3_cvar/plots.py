@@ -206,7 +206,7 @@ def plot_runs(runs: Sequence[RunCurves], env_id: str, optimum: bool = True, fig:
     """
     from matplotlib.figure import Figure
 
-    from sb3_cvar.zoo_enjoy import exact_optimum
+    from sb3_cvar.zoo.enjoy import exact_optimum
 
     if not runs:
         raise ValueError("runs must name at least one run")

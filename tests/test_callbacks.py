@@ -199,7 +199,7 @@ def test_stochastic_evaluation_leaves_the_training_run_unchanged(make_callback: 
     # so a run with the callback would be another run than the one without it; the callbacks evaluate on their own
     # random streams. The betting game: random actions give different wealth paths, so a shifted stream shows.
     from sb3_cvar import CappedPPO
-    from sb3_cvar.zoo_eval import CVaRBestModelEvalCallback
+    from sb3_cvar.zoo.evaluation import CVaRBestModelEvalCallback
 
     def train(with_callback: bool) -> tuple[np.ndarray, list[float]]:
         env = make_vec_env("CappedBetting-v0", n_envs=2, seed=3)

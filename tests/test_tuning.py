@@ -1,4 +1,4 @@
-"""RL Zoo's ``-optimize`` with the CVaR objective (sb3_cvar.tuning): samplers, trial callback, one- and many-worker studies."""
+"""RL Zoo's ``-optimize`` with the CVaR objective (sb3_cvar.zoo.tuning): samplers, trial callback, one- and many-worker studies."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from zoo_cli import run
 
 import sb3_cvar.zoo
 from sb3_cvar import CappedPPO, cvar, var
-from sb3_cvar.tuning import (
+from sb3_cvar.zoo.tuning import (
     MIN_TAIL_EPISODES,
     SEARCH_SPACES,
     Categorical,

@@ -13,11 +13,11 @@ from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import Logger
 
-import sb3_cvar.zoo_eval as zoo_eval
+import sb3_cvar.zoo.evaluation as zoo_evaluation
 from sb3_cvar import CappedPPO, cvar, var
 from sb3_cvar.zoo import ZOO_ALGOS
-from sb3_cvar.zoo_enjoy import EpisodeRiskReport, exact_optimum, find_saved_model, risk_report
-from sb3_cvar.zoo_eval import CVaRBestModelEvalCallback, default_eval_episodes, swap_eval_callback
+from sb3_cvar.zoo.enjoy import EpisodeRiskReport, exact_optimum, find_saved_model, risk_report
+from sb3_cvar.zoo.evaluation import CVaRBestModelEvalCallback, default_eval_episodes, swap_eval_callback
 
 
 def test_default_eval_episodes_puts_twenty_episodes_in_the_tail() -> None:
@@ -43,7 +43,7 @@ def test_best_model_is_the_best_cvar_not_the_best_mean(tmp_path: Path, monkeypat
     safe = np.array([5.0] * 20 + [20.0] * 80)
     worse = np.array([-16.0] * 50 + [0.0] * 50)
     samples = iter([risky, safe, worse])
-    monkeypatch.setattr(zoo_eval, "evaluate_returns", lambda model, env, n, det, *limit: (next(samples), np.full(100, 6)))
+    monkeypatch.setattr(zoo_evaluation, "evaluate_returns", lambda model, env, n, det, *limit: (next(samples), np.full(100, 6)))
     model = CappedPPO("MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=1), n_steps=64, batch_size=64, device="cpu")
     model.set_logger(Logger(folder=None, output_formats=[]))
     callback = CVaRBestModelEvalCallback(
@@ -79,7 +79,7 @@ class _Manager:
 
 
 def test_only_this_packages_algorithms_rank_by_cvar(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delenv(zoo_eval.EVAL_ALPHA_ENV_VAR, raising=False)
+    monkeypatch.delenv(zoo_evaluation.EVAL_ALPHA_ENV_VAR, raising=False)
     manager = _Manager("capped_ppo")
     swap_eval_callback(manager, ZOO_ALGOS)
     swapped = manager.callbacks[1]
@@ -90,16 +90,16 @@ def test_only_this_packages_algorithms_rank_by_cvar(monkeypatch: pytest.MonkeyPa
     ppo = _Manager("ppo")
     swap_eval_callback(ppo, ZOO_ALGOS)
     assert type(ppo.callbacks[1]) is EvalCallback  # plain ppo keeps the zoo's behaviour ...
-    monkeypatch.setenv(zoo_eval.EVAL_ALPHA_ENV_VAR, "0.1")
+    monkeypatch.setenv(zoo_evaluation.EVAL_ALPHA_ENV_VAR, "0.1")
     swap_eval_callback(ppo, ZOO_ALGOS)
     assert isinstance(ppo.callbacks[1], CVaRBestModelEvalCallback) and ppo.callbacks[1].alpha == 0.1  # ... unless asked
-    monkeypatch.setenv(zoo_eval.EVAL_ALPHA_ENV_VAR, "2")
+    monkeypatch.setenv(zoo_evaluation.EVAL_ALPHA_ENV_VAR, "2")
     with pytest.raises(ValueError, match=r"SB3_CVAR_EVAL_ALPHA must be in \(0, 1\]"):
         swap_eval_callback(_Manager("ppo"), ZOO_ALGOS)
 
 
 def test_explicit_eval_episodes_are_kept_and_too_few_warn(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(zoo_eval.EVAL_ALPHA_ENV_VAR, "0.2")
+    monkeypatch.setenv(zoo_evaluation.EVAL_ALPHA_ENV_VAR, "0.2")
     manager = _Manager("ppo", n_eval_episodes=300)
     swap_eval_callback(manager, ZOO_ALGOS)
     assert manager.callbacks[1].n_eval_episodes == 300

@@ -1,4 +1,4 @@
-"""RL Zoo integration: algorithm names, default hyperparameter files, and ``-optimize`` for CVaR (:mod:`sb3_cvar.tuning`).
+"""RL Zoo integration: algorithm names, default hyperparameter files, and ``-optimize`` for CVaR (:mod:`sb3_cvar.zoo.tuning`).
 
 :func:`register_with_zoo` runs automatically when ``rl_zoo3`` is imported, so that
 ``python -m rl_zoo3.train --algo capped_ppo --env CappedBetting-v0`` works with no extra flags. The import
@@ -123,12 +123,12 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     if getattr(original, "_sb3_cvar_patched", False):
         return
 
-    # -optimize with the CVaR objective (sb3_cvar.tuning: samplers, trial callback), imported with the zoo's manager.
-    from sb3_cvar import tuning
+    # -optimize with the CVaR objective (sb3_cvar.zoo.tuning: samplers, trial callback), imported with the zoo's manager.
+    from sb3_cvar.zoo import tuning
 
     tuning.patch_experiment_manager(module)
     # Evaluation during training by CVaR (best_model.zip = best CVaR_α) for this package's algorithms.
-    from sb3_cvar.zoo_eval import patch_create_callbacks
+    from sb3_cvar.zoo.evaluation import patch_create_callbacks
 
     patch_create_callbacks(manager, ZOO_ALGOS)
     signature = inspect.signature(original)
@@ -140,7 +140,7 @@ def _patch_experiment_manager(module: ModuleType) -> None:
         if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters") and algo not in tuning.SEARCH_SPACES:
             raise ValueError(
                 f"RL Zoo's -optimize has no CVaR search space for --algo {algo}; sb3-cvar tunes "
-                f"{', '.join(sorted(tuning.SEARCH_SPACES))} for CVaR (sb3_cvar.tuning)"
+                f"{', '.join(sorted(tuning.SEARCH_SPACES))} for CVaR (sb3_cvar.zoo.tuning)"
             )
         if bound.arguments.get("config") is None:
             check_default_config(algo, env_id)
@@ -183,7 +183,7 @@ def register_with_zoo(when_imported: WhenImported | None = None) -> None:
     import rl_zoo3
     import rl_zoo3.utils
 
-    from sb3_cvar.zoo_enjoy import patch_enjoy
+    from sb3_cvar.zoo.enjoy import patch_enjoy
 
     patch_enjoy(rl_zoo3.utils, rl_zoo3, ZOO_ALGOS)
     (when_imported or _import_now)("rl_zoo3.exp_manager", _patch_experiment_manager)

@@ -16,7 +16,7 @@ to evaluate the mode instead (RL Zoo has no ``--deterministic-eval`` option). Ea
 ``ceil(MIN_TAIL_EPISODES / α)`` episodes, so that the CVaR is the mean of at least :data:`MIN_TAIL_EPISODES`
 returns; a larger ``--eval-episodes`` is used as given.
 
-:func:`patch_experiment_manager` is called by :mod:`sb3_cvar.zoo` when ``rl_zoo3.exp_manager`` is imported.
+:func:`patch_experiment_manager` is called by :mod:`sb3_cvar.zoo.registration` when ``rl_zoo3.exp_manager`` is imported.
 """
 
 from __future__ import annotations

@@ -1,0 +1,19 @@
+"""RL Zoo integration: ``python -m rl_zoo3.train --algo capped_ppo ...`` with no extra flags.
+
+One role per module: :mod:`~sb3_cvar.zoo.registration` (the ``--algo`` names, the default hyperparameter files,
+:func:`register_with_zoo`), :mod:`~sb3_cvar.zoo.evaluation` (evaluation during training by CVaR: the best model is
+the best CVaR_α), :mod:`~sb3_cvar.zoo.enjoy` (``rl_zoo3.enjoy`` reports CVaR and loads a stopped run's latest model)
+and :mod:`~sb3_cvar.zoo.tuning` (``-optimize`` with the CVaR objective). This package re-exports the registration's
+public API; the other modules are imported by the registration only once the zoo's module they patch is loaded.
+"""
+
+from sb3_cvar.zoo.registration import (
+    CONTRIB_ZOO_ALGOS,
+    HYPERPARAMS_DIR,
+    ZOO_ALGOS,
+    check_default_config,
+    default_config,
+    register_with_zoo,
+)
+
+__all__ = ["CONTRIB_ZOO_ALGOS", "HYPERPARAMS_DIR", "ZOO_ALGOS", "check_default_config", "default_config", "register_with_zoo"]
