@@ -1,4 +1,4 @@
-"""RL Zoo's ``-optimize`` with the CVaR objective (sb3_cvar.zoo.tuning): samplers, trial callback, one- and many-worker studies."""
+"""RL Zoo's ``-optimize`` for CVaR (sb3_cvar.zoo.search_spaces, sb3_cvar.zoo.tuning): samplers, trial callback, studies."""
 
 from __future__ import annotations
 
@@ -24,22 +24,20 @@ from zoo_cli import run
 
 import sb3_cvar.zoo
 from sb3_cvar import CappedPPO, cvar, var
-from sb3_cvar.zoo.tuning import (
-    MIN_TAIL_EPISODES,
+from sb3_cvar.zoo.search_spaces import (
     SEARCH_SPACES,
     Categorical,
-    CVaRTrialEvalCallback,
     FloatRange,
     IntRange,
     _Context,
     _local,
     check_search_space,
     convert_cvar_params,
-    n_eval_episodes_for,
     sample_capped_ppo_params,
     sample_cvar_pg_params,
     sample_cvar_ppo_params,
 )
+from sb3_cvar.zoo.tuning import MIN_TAIL_EPISODES, CVaRTrialEvalCallback, n_eval_episodes_for
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 

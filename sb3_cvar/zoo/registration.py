@@ -123,10 +123,11 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     if getattr(original, "_sb3_cvar_patched", False):
         return
 
-    # -optimize with the CVaR objective (sb3_cvar.zoo.tuning: samplers, trial callback), imported with the zoo's manager.
-    from sb3_cvar.zoo import tuning
+    # -optimize with the CVaR objective (sb3_cvar.zoo.tuning, sb3_cvar.zoo.search_spaces), imported with the zoo's manager.
+    from sb3_cvar.zoo.search_spaces import SEARCH_SPACES
+    from sb3_cvar.zoo.tuning import patch_experiment_manager
 
-    tuning.patch_experiment_manager(module)
+    patch_experiment_manager(module)
     # Evaluation during training by CVaR (best_model.zip = best CVaR_α) for this package's algorithms.
     from sb3_cvar.zoo.evaluation import patch_create_callbacks
 
@@ -137,10 +138,10 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         bound = signature.bind(self, *args, **kwargs)
         algo, env_id = bound.arguments["algo"], bound.arguments["env_id"]
-        if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters") and algo not in tuning.SEARCH_SPACES:
+        if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters") and algo not in SEARCH_SPACES:
             raise ValueError(
                 f"RL Zoo's -optimize has no CVaR search space for --algo {algo}; sb3-cvar tunes "
-                f"{', '.join(sorted(tuning.SEARCH_SPACES))} for CVaR (sb3_cvar.zoo.tuning)"
+                f"{', '.join(sorted(SEARCH_SPACES))} for CVaR (sb3_cvar.zoo.search_spaces)"
             )
         if bound.arguments.get("config") is None:
             check_default_config(algo, env_id)
