@@ -1,90 +1,69 @@
-"""Make RL Zoo see sb3-cvar's algorithms and hyperparameters, with no extra flags.
+"""The handover from ``sb3_cvar_zoo.pth`` to :mod:`sb3_cvar.zoo.hook`, and what a hook that fails to apply does.
 
-RL Zoo has no plugin mechanism: ``--algo`` choices come from the dict ``rl_zoo3.utils.ALGOS`` and the default
-hyperparameter file is ``rl_zoo3/hyperparams/{algo}.yml`` inside the installed zoo. So ``sb3_cvar_zoo.pth``
-(installed at the root of site-packages by the build backend in ``_build/``) puts a six-line finder on
-``sys.meta_path`` at interpreter start, without importing anything. The first time ``rl_zoo3`` is imported, that
-finder imports this module and calls :func:`find_zoo_spec`, which lets ``rl_zoo3`` load as usual and then runs
-``sb3_cvar.zoo.register_with_zoo(when_imported)``.
+Why this module is not in ``sb3_cvar/zoo/``: the finder that ``sb3_cvar_zoo.pth`` installs at interpreter start
+calls it on the first import of ``rl_zoo3`` in *every* interpreter of the environment, also when sb3-cvar is not
+wanted or cannot be imported. Importing any ``sb3_cvar.*`` module runs ``sb3_cvar/__init__.py`` (torch, SB3, the
+algorithms), so the decisions that must come before that import, or that must still work when it fails, live
+here, with the standard library only: the switch ``SB3_CVAR_NO_ZOO_HOOK`` (nothing of sb3-cvar is imported), and
+the reporting of a failure (:class:`ZooHookWarning`, an error under ``SB3_CVAR_ZOO_HOOK_STRICT``), whose first
+case is that ``sb3_cvar.zoo.hook`` cannot be imported at all. Everything else (the post-import finder, the
+registration, the patches) is :mod:`sb3_cvar.zoo.hook`'s, which gets :func:`report_failure` as an argument; no
+``sb3_cvar`` module imports this one.
 
-This module owns the handover: it imports ``sb3_cvar.zoo`` (lazily, once ``rl_zoo3`` is loaded) and gives it
-:func:`when_imported` for the deferred ``ExperimentManager`` patch; ``sb3_cvar.zoo`` never imports this module.
+Switches (environment variables, read when ``rl_zoo3`` is first imported; ``1``, ``true``, ``yes``, ``on`` in any
+case turn them on, anything else, e.g. ``0``, ``false`` or an empty value, leaves them off):
 
-Standard library only. Set ``SB3_CVAR_NO_ZOO_HOOK=1`` (or ``true``, ``yes``, ``on``) to switch the hook off;
-``0``, ``false`` or an empty value leave it on.
+- ``SB3_CVAR_NO_ZOO_HOOK``: no hook (RL Zoo loads unchanged; call ``sb3_cvar.zoo.register_with_zoo()`` yourself).
+- ``SB3_CVAR_ZOO_HOOK_STRICT``: a part of the hook that fails to apply raises :class:`ZooHookWarning` (so
+  ``import rl_zoo3`` fails) instead of warning; the test suite sets it (``tests/conftest.py``), also for the zoo
+  subprocesses it starts.
 """
 
-import sys
+from __future__ import annotations
 
-_CALLBACKS: dict = {}
+import os
+import warnings
+from typing import TYPE_CHECKING, Any
 
+if TYPE_CHECKING:
+    from importlib.machinery import ModuleSpec
 
-class _PostImportFinder:
-    """A meta-path finder that finds nothing itself: it wraps the real loader of watched modules."""
-
-    def find_spec(self, fullname, path=None, target=None):
-        if fullname not in _CALLBACKS:
-            return None
-        spec = None
-        for finder in sys.meta_path:
-            if finder is self or not hasattr(finder, "find_spec"):
-                continue
-            spec = finder.find_spec(fullname, path, target)
-            if spec is not None:
-                break
-        loader = getattr(spec, "loader", None)
-        if loader is None or not hasattr(loader, "exec_module"):
-            return spec
-        exec_module = loader.exec_module
-
-        def exec_module_then_notify(module):
-            exec_module(module)
-            for callback in _CALLBACKS.pop(fullname, ()):
-                callback(module)
-
-        loader.exec_module = exec_module_then_notify
-        return spec
-
-
-def when_imported(name, callback):
-    """
-    Call ``callback(module)`` right after module ``name`` has been imported (now, if it already has been).
-
-    :param name: Fully qualified module name.
-    :param callback: Function of the module object.
-    """
-    module = sys.modules.get(name)
-    if module is not None:
-        callback(module)
-        return
-    _CALLBACKS.setdefault(name, []).append(callback)
-    if not any(isinstance(finder, _PostImportFinder) for finder in sys.meta_path):
-        sys.meta_path.insert(0, _PostImportFinder())
-
-
-def _register_with_zoo(_module):
-    try:
-        from sb3_cvar.zoo import register_with_zoo
-    except Exception as error:  # a broken sb3_cvar must not break RL Zoo for other algorithms
-        import warnings
-
-        warnings.warn(f"sb3-cvar could not register its algorithms with RL Zoo: {error!r}", stacklevel=2)
-        return
-    register_with_zoo(when_imported)
-
-
-#: Values of ``SB3_CVAR_NO_ZOO_HOOK`` that switch the hook off (case-insensitive); anything else (``0``, ``false``,
-#: empty) leaves it on.
+#: Values of the switches that turn them on (case-insensitive, surrounding blanks ignored).
 TRUE_VALUES = frozenset({"1", "true", "yes", "on"})
 
-
-def _switched_off():
-    import os
-
-    return os.environ.get("SB3_CVAR_NO_ZOO_HOOK", "").strip().lower() in TRUE_VALUES
+NO_HOOK_ENV_VAR = "SB3_CVAR_NO_ZOO_HOOK"
+STRICT_ENV_VAR = "SB3_CVAR_ZOO_HOOK_STRICT"
 
 
-def find_zoo_spec(name, path=None, target=None):
+class ZooHookWarning(UserWarning):
+    """A part of sb3-cvar's RL Zoo hook failed to apply: RL Zoo runs without it (an error under ``STRICT_ENV_VAR``)."""
+
+
+def _switch(name: str) -> bool:
+    return os.environ.get(name, "").strip().lower() in TRUE_VALUES
+
+
+def _switched_off() -> bool:
+    return _switch(NO_HOOK_ENV_VAR)
+
+
+def report_failure(what: str, error: BaseException) -> None:
+    """
+    Say that a part of the hook failed: a :class:`ZooHookWarning`, raised instead under ``SB3_CVAR_ZOO_HOOK_STRICT``.
+
+    :param what: What could not be done, e.g. ``"patch rl_zoo3.exp_manager"``.
+    :param error: The exception; a :class:`ZooHookWarning` (already reported, turned into an error) is raised as is.
+    :raises ZooHookWarning: Under ``SB3_CVAR_ZOO_HOOK_STRICT``, or where warnings filters turn it into an error.
+    """
+    if isinstance(error, ZooHookWarning):
+        raise error
+    message = f"sb3-cvar could not {what}: {error!r}; RL Zoo runs without it"
+    if _switch(STRICT_ENV_VAR):
+        raise ZooHookWarning(f"{message} ({STRICT_ENV_VAR} is set)") from error
+    warnings.warn(message, ZooHookWarning, stacklevel=2)
+
+
+def find_zoo_spec(name: str, path: Any = None, target: Any = None) -> ModuleSpec | None:
     """
     The spec of ``rl_zoo3`` with a loader that registers sb3-cvar once the zoo is loaded (called by the finder
     that ``sb3_cvar_zoo.pth`` installs, on the first import of ``rl_zoo3``).
@@ -92,10 +71,14 @@ def find_zoo_spec(name, path=None, target=None):
     :param name: ``"rl_zoo3"``.
     :param path: As in ``importlib.abc.MetaPathFinder.find_spec``.
     :param target: As in ``importlib.abc.MetaPathFinder.find_spec``.
-    :return: The module spec, or ``None`` to let the other finders find it unchanged (hook switched off).
+    :return: The module spec, or ``None`` to let the other finders find it unchanged (hook switched off, or
+        ``sb3_cvar.zoo.hook`` failed to import: reported by :func:`report_failure`).
     """
     if _switched_off():
         return None
-    _CALLBACKS.setdefault(name, []).append(_register_with_zoo)
-    return _PostImportFinder().find_spec(name, path, target)
-
+    try:
+        from sb3_cvar.zoo.hook import find_zoo_spec as find_hooked_spec
+    except Exception as error:  # a broken sb3_cvar must not break RL Zoo for other algorithms
+        report_failure("import sb3_cvar.zoo.hook, its RL Zoo registration", error)
+        return None
+    return find_hooked_spec(name, path, target, report_failure)

@@ -295,7 +295,8 @@ ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
         (*_RFK, "cap_eta:1.0"),
     ),
     # Added in the third session for the betting game: RL Zoo -optimize's best trial (13, results/tuning.md), whose
-    # values come from sb3_cvar.tuning.convert_cvar_params on the committed journal; tuned at 100k steps, run at 1M.
+    # values come from sb3_cvar.zoo.search_spaces.convert_cvar_params on the committed journal; tuned at 100k steps,
+    # run at 1M.
     "tuned_13": (
         "the CVaR tuning run's best trial (13)",
         (

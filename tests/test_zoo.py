@@ -143,6 +143,27 @@ def test_hook_can_be_switched_off(tmp_path: Path) -> None:
     assert result.stdout.strip() == "False"
 
 
+def test_a_failing_hook_fails_strict_and_warns_otherwise(tmp_path: Path) -> None:
+    # Through the .pth hook in a fresh interpreter, with this checkout's code first on the path (run() drops the
+    # caller's PYTHONPATH, so the other tests here run the installed sb3-cvar): the patch of rl_zoo3.enjoy's utils
+    # is made to fail before rl_zoo3 is imported.
+    code = (
+        "import sb3_cvar.zoo.enjoy as enjoy\n"
+        "def missing(*args): raise AttributeError('get_model_path')\n"
+        "enjoy.patch_enjoy = missing\n"
+        "import rl_zoo3.utils as u; print('capped_ppo' in u.ALGOS)"
+    )
+    this_checkout = {"PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    # SB3_CVAR_ZOO_HOOK_STRICT=1 from tests/conftest.py, inherited: import rl_zoo3 fails.
+    strict = run(["-c", code], tmp_path, check=False, env=this_checkout)
+    assert strict.returncode != 0 and not strict.stdout
+    assert "ZooHookWarning: sb3-cvar could not register its algorithms with RL Zoo: AttributeError" in strict.stderr
+    # Otherwise a warning, and the zoo runs with what applied (here the --algo names).
+    lenient = run(["-c", code], tmp_path, env={**this_checkout, "SB3_CVAR_ZOO_HOOK_STRICT": "0"})
+    assert lenient.stdout.strip() == "True"
+    assert "ZooHookWarning: sb3-cvar could not register its algorithms with RL Zoo: AttributeError" in lenient.stderr
+
+
 @pytest.mark.parametrize(
     "env_id", ["CappedAutonomousVehicle-v0", "CappedGuardedMaze-v0", "CappedGuardedMazeDiscrete-v0", "CappedLunarLander-v0"]
 )

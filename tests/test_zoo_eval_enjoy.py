@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -43,7 +44,11 @@ def test_best_model_is_the_best_cvar_not_the_best_mean(tmp_path: Path, monkeypat
     safe = np.array([5.0] * 20 + [20.0] * 80)
     worse = np.array([-16.0] * 50 + [0.0] * 50)
     samples = iter([risky, safe, worse])
-    monkeypatch.setattr(zoo_evaluation, "evaluate_returns", lambda model, env, n, det, *limit: (next(samples), np.full(100, 6)))
+
+    def fake_evaluate(model: Any, env: Any, n: int, deterministic: bool, *limit: Any) -> tuple[np.ndarray, np.ndarray]:
+        return next(samples), np.full(100, 6)
+
+    monkeypatch.setattr(zoo_evaluation, "evaluate_returns", fake_evaluate)
     model = CappedPPO("MlpPolicy", make_vec_env("CappedBetting-v0", n_envs=1), n_steps=64, batch_size=64, device="cpu")
     model.set_logger(Logger(folder=None, output_formats=[]))
     callback = CVaRBestModelEvalCallback(

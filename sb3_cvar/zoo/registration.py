@@ -1,9 +1,11 @@
-"""RL Zoo integration: algorithm names, default hyperparameter files, and ``-optimize`` for CVaR (:mod:`sb3_cvar.zoo.tuning`).
+"""RL Zoo registration: algorithm names, default hyperparameter files, and the patches of the zoo's modules.
 
 :func:`register_with_zoo` runs automatically when ``rl_zoo3`` is imported, so that
 ``python -m rl_zoo3.train --algo capped_ppo --env CappedBetting-v0`` works with no extra flags. The import
-machinery that makes it run is ``sb3_cvar_zoo_hook``'s, which owns the handover and calls this module; this
-module does not import the hook (the import goes one way: hook -> ``sb3_cvar.zoo``). It follows the
+machinery that makes it run is :mod:`sb3_cvar.zoo.hook`'s, which calls this module; this module does not import
+the hook (the import goes one way: hook -> registration). The patches are the other modules': evaluation by CVaR
+(:mod:`sb3_cvar.zoo.evaluation`), ``enjoy`` (:mod:`sb3_cvar.zoo.enjoy`) and ``-optimize`` for CVaR
+(:mod:`sb3_cvar.zoo.tuning`), each imported only once the zoo's module it patches is loaded. It follows the
 pattern the zoo documents for SBX (``docs/guide/sbx.md``: add entries to ``rl_zoo3.ALGOS`` in place), and makes
 the zoo read ``sb3_cvar/hyperparams/{algo}.yml`` when no ``--conf-file`` is given and that file has a row for the
 env (for ``ppo``: only for this package's envs; every other env keeps the zoo's own ``ppo.yml``).
@@ -169,8 +171,8 @@ def register_with_zoo(when_imported: WhenImported | None = None) -> None:
     ``maskable_cvar_pg``, ``mix_cvar_pg`` (and sb3-contrib's ``ppo_mask`` if the zoo lacks it) and this package's
     hyperparameter files (idempotent).
 
-    Called automatically when ``rl_zoo3`` is imported (by ``sb3_cvar_zoo_hook``, which passes its own deferred
-    ``when_imported``); call it yourself only if the ``.pth`` hook is switched off.
+    Called automatically when ``rl_zoo3`` is imported (by :func:`sb3_cvar.zoo.hook.register_on_import`, which passes
+    a deferred ``when_imported``); call it yourself only if the ``.pth`` hook is switched off.
 
     :param when_imported: How to patch ``rl_zoo3.exp_manager.ExperimentManager`` (the hyperparameter files and
         ``-optimize`` for CVaR): a function ``(module_name, callback)`` that calls ``callback(module)`` once the
