@@ -1,9 +1,11 @@
-"""RL Zoo integration: algorithm names, default hyperparameter files, and ``-optimize`` for CVaR (:mod:`sb3_cvar.tuning`).
+"""RL Zoo registration: algorithm names, default hyperparameter files, and the patches of the zoo's modules.
 
 :func:`register_with_zoo` runs automatically when ``rl_zoo3`` is imported, so that
 ``python -m rl_zoo3.train --algo capped_ppo --env CappedBetting-v0`` works with no extra flags. The import
-machinery that makes it run is ``sb3_cvar_zoo_hook``'s, which owns the handover and calls this module; this
-module does not import the hook (the import goes one way: hook -> ``sb3_cvar.zoo``). It follows the
+machinery that makes it run is :mod:`sb3_cvar.zoo.hook`'s, which calls this module; this module does not import
+the hook (the import goes one way: hook -> registration). The patches are the other modules': evaluation by CVaR
+(:mod:`sb3_cvar.zoo.evaluation`), ``enjoy`` (:mod:`sb3_cvar.zoo.enjoy`) and ``-optimize`` for CVaR
+(:mod:`sb3_cvar.zoo.tuning`), each imported only once the zoo's module it patches is loaded. It follows the
 pattern the zoo documents for SBX (``docs/guide/sbx.md``: add entries to ``rl_zoo3.ALGOS`` in place), and makes
 the zoo read ``sb3_cvar/hyperparams/{algo}.yml`` when no ``--conf-file`` is given and that file has a row for the
 env (for ``ppo``: only for this package's envs; every other env keeps the zoo's own ``ppo.yml``).
@@ -123,12 +125,13 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     if getattr(original, "_sb3_cvar_patched", False):
         return
 
-    # -optimize with the CVaR objective (sb3_cvar.tuning: samplers, trial callback), imported with the zoo's manager.
-    from sb3_cvar import tuning
+    # -optimize with the CVaR objective (sb3_cvar.zoo.tuning, sb3_cvar.zoo.search_spaces), imported with the zoo's manager.
+    from sb3_cvar.zoo.search_spaces import SEARCH_SPACES
+    from sb3_cvar.zoo.tuning import patch_experiment_manager
 
-    tuning.patch_experiment_manager(module)
+    patch_experiment_manager(module)
     # Evaluation during training by CVaR (best_model.zip = best CVaR_α) for this package's algorithms.
-    from sb3_cvar.zoo_eval import patch_create_callbacks
+    from sb3_cvar.zoo.evaluation import patch_create_callbacks
 
     patch_create_callbacks(manager, ZOO_ALGOS)
     signature = inspect.signature(original)
@@ -137,10 +140,10 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         bound = signature.bind(self, *args, **kwargs)
         algo, env_id = bound.arguments["algo"], bound.arguments["env_id"]
-        if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters") and algo not in tuning.SEARCH_SPACES:
+        if algo in ZOO_ALGOS and bound.arguments.get("optimize_hyperparameters") and algo not in SEARCH_SPACES:
             raise ValueError(
                 f"RL Zoo's -optimize has no CVaR search space for --algo {algo}; sb3-cvar tunes "
-                f"{', '.join(sorted(tuning.SEARCH_SPACES))} for CVaR (sb3_cvar.tuning)"
+                f"{', '.join(sorted(SEARCH_SPACES))} for CVaR (sb3_cvar.zoo.search_spaces)"
             )
         if bound.arguments.get("config") is None:
             check_default_config(algo, env_id)
@@ -168,8 +171,8 @@ def register_with_zoo(when_imported: WhenImported | None = None) -> None:
     ``maskable_cvar_pg``, ``mix_cvar_pg`` (and sb3-contrib's ``ppo_mask`` if the zoo lacks it) and this package's
     hyperparameter files (idempotent).
 
-    Called automatically when ``rl_zoo3`` is imported (by ``sb3_cvar_zoo_hook``, which passes its own deferred
-    ``when_imported``); call it yourself only if the ``.pth`` hook is switched off.
+    Called automatically when ``rl_zoo3`` is imported (by :func:`sb3_cvar.zoo.hook.register_on_import`, which passes
+    a deferred ``when_imported``); call it yourself only if the ``.pth`` hook is switched off.
 
     :param when_imported: How to patch ``rl_zoo3.exp_manager.ExperimentManager`` (the hyperparameter files and
         ``-optimize`` for CVaR): a function ``(module_name, callback)`` that calls ``callback(module)`` once the
@@ -183,7 +186,7 @@ def register_with_zoo(when_imported: WhenImported | None = None) -> None:
     import rl_zoo3
     import rl_zoo3.utils
 
-    from sb3_cvar.zoo_enjoy import patch_enjoy
+    from sb3_cvar.zoo.enjoy import patch_enjoy
 
     patch_enjoy(rl_zoo3.utils, rl_zoo3, ZOO_ALGOS)
     (when_imported or _import_now)("rl_zoo3.exp_manager", _patch_experiment_manager)
