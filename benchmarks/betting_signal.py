@@ -95,7 +95,8 @@ def signal_by_round(agent: CappedPPO, **env_kwargs: Any) -> pd.DataFrame:
     if model is None:  # pragma: no cover - the betting game always has a finite model
         raise ValueError(f"{ENV} has no finite model")
     cap, weight = float(agent.cap), float(agent.uncapped_weight)
-    gamma, scale = float(agent.gamma), float(agent.reward_scale)
+    options = agent.training_options
+    gamma, scale = float(agent.gamma), 1.0 if options is None else float(options.reward_scale)
 
     def adjusted(ret: float, reward: float) -> float:
         return float(adjusted_rewards(np.array([ret]), np.array([ret + reward]), cap, weight)[0])

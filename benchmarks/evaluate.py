@@ -43,6 +43,7 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 
 from benchmarks.evaluation_rows import EXACT_ENVS, ROWS, EvalRow
 from benchmarks.evaluation_table import headline_markdown, summarise, wilson_interval
+from benchmarks.legacy_params import translate_row
 from benchmarks.logs import RunLogs
 from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one, yaml_rows
 from benchmarks.stats import ENV_ALPHA
@@ -94,6 +95,19 @@ def row_hash(entry: dict) -> str:
     """
     text = json.dumps(entry, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def same_row(entry: dict, row_now: dict) -> bool:
+    """
+    Whether a block's row is the YAML row now: the same hash, or the same row once the words of the package's earlier
+    vocabulary it was recorded in are translated (:func:`benchmarks.legacy_params.translate_row`, one for one; a
+    row whose words alone changed trains to the last bit as before: ``tests/test_behaviour_unchanged.py``).
+
+    :param entry: The block's ``blocks.json`` entry.
+    :param row_now: The row's mapping in ``hyperparams/<algo>.yml`` now.
+    """
+    now = row_hash(row_now)
+    return entry["yaml_hash"] == now or row_hash(translate_row(entry["yaml_row"])) == now
 
 
 def read_manifest(path: Path | None = None) -> list[dict]:
@@ -171,7 +185,7 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
     mine = [entry for entry in manifest if entry["row"] == row.name]
     if block is None and mine:
         latest = mine[-1]
-        if latest["yaml_hash"] == row_hash(entry_now):
+        if same_row(latest, entry_now):
             block = latest["block"]  # the frozen row has its block: resume it (or nothing left to do)
         elif not all(
             is_done(row.run(seed), blocks_dir())
@@ -188,7 +202,7 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
     seeds = block_seeds(block, size)
     existing = next((entry for entry in mine if entry["block"] == block), None)
     if existing is not None:
-        if existing["yaml_hash"] != row_hash(entry_now):
+        if not same_row(existing, entry_now):
             raise ValueError(
                 f"{row.name}: hyperparams/{row.algo}.yml's {row.env} row has changed since block {block} started "
                 f"(hash {existing['yaml_hash']}, now {row_hash(entry_now)}); a revised row takes the next unused "

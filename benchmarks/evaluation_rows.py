@@ -31,6 +31,8 @@ class EvalRow:
     :param env_kwargs: RL Zoo ``--env-kwargs`` of the variant.
     :param min_fraction: Fewest successes per seed of the block for the target.
     :param min_mean: Lowest mean of the block's last-10 values for the target (``None``: no mean target).
+    :param min_cap: A minimum cap other than the YAML row's (``-params min_cap:X``, the grid's ``min_cap_<X>``
+        variant: the paper's minimum-cap figures); ``None``: the row's own.
     """
 
     name: str
@@ -42,6 +44,7 @@ class EvalRow:
     env_kwargs: tuple[tuple[str, str], ...] = ()
     min_fraction: float = 0.0
     min_mean: float | None = None
+    min_cap: float | None = None
 
     def run(self, seed: int) -> Run:
         """
@@ -49,7 +52,7 @@ class EvalRow:
 
         :param seed: The seed.
         """
-        return Run(self.env, self.algo, seed, env_kwargs=self.env_kwargs)
+        return Run(self.env, self.algo, seed, min_cap=self.min_cap, env_kwargs=self.env_kwargs)
 
     @property
     def zoo_eval_freq(self) -> int:
@@ -83,4 +86,13 @@ ROWS: dict[str, EvalRow] = _rows(
     EvalRow("lunar_lander_cvar_ppo", "CappedLunarLander-v0", "cvar_ppo", 200.0, ">= 200", "comparison",
             (("fixed_reset_seed", "4"),)),
     EvalRow("lunar_lander_ppo", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", "comparison", (("fixed_reset_seed", "4"),)),
+    # The paper's minimum-cap figures (issue 28): each row's other two caps (the row's own is its main row above).
+    EvalRow("discrete_maze_masked_min_cap_-4", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
+            "comparison", min_cap=-4.0),
+    EvalRow("discrete_maze_masked_min_cap_-40", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
+            "comparison", min_cap=-40.0),
+    EvalRow("vehicle_masked_min_cap_27", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0",
+            "comparison", min_cap=27.0),
+    EvalRow("vehicle_masked_min_cap_6", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0",
+            "comparison", min_cap=6.0),
 )  # fmt: skip

@@ -41,6 +41,7 @@ from pathlib import Path
 import yaml
 
 from benchmarks.execute import DONE_MARKER, execute
+from benchmarks.legacy_params import current_params
 
 __all__ = ["MIN_CAPS", "Run", "build_grid", "main", "run_one"]
 
@@ -114,7 +115,8 @@ class Run:
 
         :param runs_dir: Root of all runs.
         :param n_timesteps: Override of the YAML's ``n_timesteps`` (``-n``), e.g. for smoke tests.
-        :param extra_params: Further ``-params key:value`` items.
+        :param extra_params: Further ``-params key:value`` items (in either vocabulary: see
+            :func:`benchmarks.legacy_params.current_params`).
         :param eval_freq: RL Zoo's ``--eval-freq`` (``-1``: no evaluation during training, the grid's default).
         """
         cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", self.algo, "--env", self.env, "--seed", str(self.seed)]
@@ -127,6 +129,8 @@ class Run:
         if self.env_kwargs:
             cmd += ["--env-kwargs", *(f"{key}:{value}" for key, value in self.env_kwargs)]
         params = ([f"min_cap:{self.min_cap!r}"] if self.min_cap is not None else []) + list(extra_params)
+        # Items written in the package's earlier vocabulary (the study's record) in today's: benchmarks.legacy_params.
+        params = current_params(params, yaml_rows(self.algo).get(self.env))
         if params:
             cmd += ["-params", *params]
         return cmd

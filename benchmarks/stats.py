@@ -15,7 +15,6 @@ import numpy as np
 import pandas as pd
 
 from sb3_cvar.common.risk import cvar
-from sb3_cvar.common.training import check_n_steps_schedule, scheduled_n_steps
 
 __all__ = [
     "ENV_ALPHA",
@@ -66,18 +65,22 @@ def update_index(lengths: Sequence[int] | np.ndarray, n_steps: int, ends: np.nda
 
 def rollout_ends(n_envs: int, n_steps: int, schedule: Any, steps_per_env: int) -> np.ndarray:
     """
-    Per env copy, the step count at the end of each rollout, under a training option ``n_steps_schedule``.
+    Per env copy, the step count at the end of each rollout, under an ``n_steps_schedule`` (an option of
+    the package before issue 27, in the configs of runs recorded then).
 
     :param n_envs: Number of env copies.
     :param n_steps: The constructor's ``n_steps`` (before the schedule's first entry).
-    :param schedule: The run's ``n_steps_schedule`` (``{env steps: n_steps}``, checked as the algorithms check it).
+    :param schedule: The run's ``n_steps_schedule`` (``{env steps: n_steps}``).
     :param steps_per_env: Steps to cover (the longest monitor file's).
     :return: Increasing step counts, the last at or beyond ``steps_per_env``.
     """
-    checked = check_n_steps_schedule(schedule)
+    # The option was removed in issue 27; runs recorded before it may carry one in their config.
+    checked = sorted((int(start), int(size)) for start, size in dict(schedule or {}).items())
+    if any(start < 0 or size < 1 for start, size in checked):
+        raise ValueError(f"n_steps_schedule must map env steps >= 0 to n_steps >= 1, got {schedule!r}")
     ends, per_env, total = [], 0, 0
     while per_env < steps_per_env or not ends:
-        size = scheduled_n_steps(checked, n_steps, total)
+        size = next((size for start, size in reversed(checked) if total >= start), n_steps)
         per_env, total = per_env + size, total + n_envs * size
         ends.append(per_env)
     return np.array(ends, dtype=np.int64)

@@ -5,9 +5,10 @@ The arms themselves are in :mod:`benchmarks.study_arms`; the study's runner is :
 
 from __future__ import annotations
 
-import inspect
+import dataclasses
 
-from sb3_cvar.common.training import TrainingOptionsMixin
+from benchmarks.legacy_params import LEGACY_SCHEDULES
+from sb3_cvar.common.training import TrainingOptions
 
 __all__ = ["SB3_TRAINING"]
 
@@ -35,14 +36,12 @@ _BET_TRAINING = ("learning_rate:'lin_1e-3'", "n_epochs:10")
 #: The shipped betting row's settings on top of SB3's training (arm ``eta_1_lin_lr_ep_10``); its variations add to them.
 _BET_EP10 = ("cap_eta:1.0", *_BET_TRAINING)
 #: Hyperparameters a YAML row may leave out, at the values SB3 and :mod:`sb3_cvar.common.training` then use.
-#: Every option of :class:`TrainingOptionsMixin` is there at its constructor default (the schedules too), so an option
-#: added to the mixin is reset for every arm without a change here: no arm inherits a shipped row's setting.
+#: Every field of :class:`TrainingOptions` is there at its default, and the entropy and n_steps schedules at "none",
+#: in the flat vocabulary the arms were written in (``benchmarks.legacy_params`` translates it for every run), so an
+#: option added to the package is reset for every arm without a change here: no arm inherits a shipped row's setting.
 _IMPLICIT = {
-    **{
-        name: parameter.default
-        for name, parameter in inspect.signature(TrainingOptionsMixin.__init__).parameters.items()
-        if parameter.default is not inspect.Parameter.empty
-    },
+    **{field.name: field.default for field in dataclasses.fields(TrainingOptions)},
+    **LEGACY_SCHEDULES,
     "vf_coef": 0.5,
     "target_kl": None,
 }

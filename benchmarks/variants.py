@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmarks.legacy_params import current_params
 from benchmarks.metrics import read_monitor
+from benchmarks.run_grid import yaml_rows
 from sb3_cvar import cvar
 from sb3_cvar.exact import optimal_cvar
 
@@ -98,8 +100,9 @@ def train(runs_dir: Path, study: str, variant: Variant, seed: int, existing_only
     if not list(folder.glob(pattern)):
         command = [sys.executable, "-m", "rl_zoo3.train", "--algo", variant.algo, "--env", env_id, "--seed", str(seed),
                    "-f", str(folder), "--eval-freq", "-1", "--num-threads", "1"]  # fmt: skip
-        if variant.params:
-            command += ["-params", *variant.params]
+        params = current_params(variant.params, yaml_rows(variant.algo).get(env_id))  # benchmarks.legacy_params
+        if params:
+            command += ["-params", *params]
         print("+", " ".join(command), flush=True)
         # Runs are sequential, so the change in the children's CPU time is this run's own (user + system).
         cpu_before, wall_before = _children_cpu_seconds(), time.time()

@@ -3,7 +3,8 @@
 # episodes enter the loss. No gamma / gae_lambda / clip / vf keys: CVaR-PG has no discounting and no critic.
 # n_envs: a single env copy where episodes are long, so that at most one episode per rollout straddles the
 # rollout boundary (CVaR-PG drops it: its first transitions belong to the previous rollout).
-# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update, faster on CPU.
+# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update,
+# faster on CPU.
 
 default:
   n_timesteps: !!float 1e6

@@ -1,6 +1,7 @@
 # CVaR-PPO (PPO on the worst-alpha episodes of each rollout), from the paper's appendix tables.
 # Steps per update = n_envs * n_steps *collected* steps; only about alpha of them enter the loss.
-# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update, faster on CPU.
+# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update,
+# faster on CPU.
 
 default:
   n_timesteps: !!float 1e6
@@ -9,14 +10,12 @@ default:
 CappedBetting-v0:
   n_timesteps: !!float 1e6
   n_envs: 10
-  # The paper's 500 (5,000 env steps per update), here 2,000, with the entropy penalty below: Return Capping's betting
-  # row trains so (study arm eta_1_lin_lr_ep_10_20k_sharpen_0.03), and the same two settings raised CVaR-PPO's mean
-  # over 3 seeds at p = 0.8 to 1.08 from -0.08 (study arm lin_lr_ep_10_20k_sharpen_0.03, benchmarks/results/study.md).
+  # The paper's 500 (5,000 env steps per update), here 2,000, with the entropy penalty below, as in Return Capping's
+  # betting row (capped_ppo.yml), so both train alike (results: benchmarks/RESULTS.md).
   n_steps: 2000           # 10 * 2000 = 20000 env steps per update
   batch_size: 50
-  # The paper's 5 epochs and constant 1e-3, here 10 epochs and a linear decay to 0: Return Capping's betting row trains
-  # so (study arm eta_1_lin_lr_ep_10), and the same settings raised CVaR-PPO's mean over 3 seeds at p = 0.8 (study
-  # arm lin_lr_ep_10, benchmarks/results/study.md).
+  # The paper's 5 epochs and constant 1e-3, here 10 epochs and a linear decay to 0, as in Return Capping's betting
+  # row (results: benchmarks/RESULTS.md).
   n_epochs: 10
   policy: "MlpPolicy"
   gamma: 0.99
@@ -24,7 +23,7 @@ CappedBetting-v0:
   learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
-  # An entropy penalty of 0.03 from 400k steps, as in Return Capping's row (see n_steps above).
+  # From 400k steps ent_coef -0.03 (an entropy penalty), as in Return Capping's row; the paper keeps 1e-5 throughout.
   callback:
     - sb3_cvar.callbacks.EntropyCoefficientSchedule:
         schedule: {400000: -0.03}
@@ -79,10 +78,9 @@ CappedGuardedMazeDiscrete-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2
-  # Training: the study's winner (benchmarks/results/study.md, arm reference_floor_kl): the paper's reference-code
-  # PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch, smooth-L1 value loss
-  # with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the advantages' std
-  # floored at 1 (raw units) and KL early stopping.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
+  # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"

@@ -26,10 +26,9 @@ CappedAutonomousVehicle-v0:
   # The minimum cap the paper used against its baselines: CVaR of the random policy.
   # Its other two: 27 (VaR of the optimal all-lane route) and 6 (CVaR of the expected-value policy).
   min_cap: -256.0
-  # Training: the study's winner on this env (benchmarks/results/study.md, arm reference_floor_kl): the paper's
-  # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
-  # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
-  # advantages' std floored at 1 (raw units) and KL early stopping.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
+  # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"
@@ -55,22 +54,20 @@ CappedGuardedMaze-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.05
-  # The paper's η is 0.2; η 1 (the cap is the last batch's VaR; study arm rfk_eta_1) is the discrete maze's winner.
+  # The paper's η is 0.2, here 1: the cap is the last batch's VaR (results: benchmarks/RESULTS.md).
   cap_eta: 1.0
-  # The cap starts at 0 and comes down by half steps, then follows the VaR up at once (study arm rfk_ic_0_down_0.5).
-  # With the reference code's guard (penalty_steps=32) and the cap starting at the minimum, runs settle at -32 (never
-  # reach the goal, never meet the guard), where the capped objective and the CVaR are flat. A cap above -32 for the
-  # first updates breaks that plateau; 0 is also below the guard route's usual return, so training is not
-  # risk-neutral at the start (a start at 16 sent some paper-guard seeds down the guard route).
+  # The cap starts at 0 (the paper's at the minimum cap) and comes down by half steps, then follows the VaR up at once.
+  # From the minimum, runs can settle at -32 with the reference code's guard (penalty_steps=32): never reaching the
+  # goal nor meeting the guard, where the capped objective and the CVaR are flat. A cap above -32 for the first
+  # updates breaks that plateau; 0 is below the guard route's usual return, so training does not start risk-neutral.
   cap_eta_down: 0.5
   initial_cap: 0.0
   # The minimum cap the paper used against its baselines: conservative.
   # Its other two: -3.7 (VaR of the optimal guard-avoiding route) and -54 (CVaR of the expected-value policy).
   min_cap: -151.0
-  # Training: the study's winner on this env (benchmarks/results/study.md, arm reference_floor_kl): the paper's
-  # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
-  # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
-  # advantages' std floored at 1 (raw units) and KL early stopping.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
+  # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"
@@ -80,12 +77,8 @@ CappedGuardedMaze-v0:
     minibatch_sampling: "replacement"
   vf_coef: 1.0
   target_kl: 0.02
-  # An entropy penalty of 0.02 from 700k, for a run whose batch CVaR has reached -20 (off the guard route; study arm
-  # rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20, benchmarks/study_findings.md, twelfth and thirteenth sessions).
-  # Reference guard, 6 seeds: -6.26, 6/6 guard-avoiding (-7.48 without it: the penalty removes most single-update
-  # dips of the final policies); paper guard, 5 seeds: -9.25, 5/5 (-8.76 without it). A penalty from 700k for every
-  # run locks one still on the guard route there (paper seed 4); one from the first batch at -20 sharpens some runs
-  # so early that they drift back onto the guard route later (reference seed 2).
+  # From 700k steps ent_coef -0.02, an entropy penalty against single-update dips of the final policies, only once the
+  # batch CVaR has reached -20 (off the guard route); the paper keeps 1e-5 throughout (results: benchmarks/RESULTS.md).
   callback:
     - sb3_cvar.callbacks.EntropyCoefficientOnCVaR:
         levels: {-20: -0.02}
@@ -104,18 +97,17 @@ CappedGuardedMazeDiscrete-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
-  # Adam's eps 1e-5 (SB3 sets 1e-5 for PPO only when optimizer_kwargs is not given): at the optimum every return is
-  # -4 and the gradients are near 0; with PyTorch's 1e-8 the first deviating episode then moves every weight by a full
-  # step and breaks the policy (benchmarks/study_findings.md, fourteenth session).
+  # Adam's eps 1e-5 (SB3 sets it for PPO only without optimizer_kwargs): at the optimum every return is -4 and the
+  # gradients are near 0, so with PyTorch's 1e-8 one deviating episode moves every weight by a full step.
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True, eps=1e-5))"
   cvar_alpha: 0.2
   cap_eta: 0.2
   # The minimum cap the paper used against its baselines: conservative.
   # Its other two: -4 (VaR of the optimal guard-avoiding route) and -40 (CVaR of the expected-value policy).
   min_cap: -90.0
-  # Training: the paper's reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed
-  # every epoch, smooth-L1 value loss with weight 1, PyTorch's default initialisation), the advantages' std floored
-  # at 1 (raw units). Results: benchmarks/RESULTS.md.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, PyTorch's default init), the advantages' std floored at 1 (raw
+  # units; results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"

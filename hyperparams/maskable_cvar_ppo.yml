@@ -22,10 +22,9 @@ CappedAutonomousVehicle-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.05
-  # Training: the study's winner on this env (benchmarks/results/study.md, arm reference_floor_kl): the paper's
-  # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
-  # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
-  # advantages' std floored at 1 (raw units) and KL early stopping.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
+  # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"
@@ -51,10 +50,9 @@ CappedGuardedMaze-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.05
-  # Training: the study's winner on this env (benchmarks/results/study.md, arm reference_floor_kl): the paper's
-  # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
-  # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
-  # advantages' std floored at 1 (raw units) and KL early stopping.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
+  # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"
@@ -64,10 +62,8 @@ CappedGuardedMaze-v0:
     minibatch_sampling: "replacement"
   vf_coef: 1.0
   target_kl: 0.02
-  # Return Capping's entropy penalty (its CappedGuardedMaze-v0 row in maskable_capped_ppo.yml), so both train alike: 0.02 from
-  # 700k, for a run whose batch CVaR has reached -20 (study arm rfk_sharpen_0.02_after_cvar_-20,
-  # benchmarks/study_findings.md, thirteenth session). Over seeds 0-2: paper guard -11.99 (-13.86 without it),
-  # reference guard -11.75 (-15.65 without it).
+  # Return Capping's entropy penalty (its row in maskable_capped_ppo.yml), so both train alike: ent_coef -0.02 from
+  # 700k steps once the batch CVaR has reached -20; the paper keeps 1e-5 throughout (results: benchmarks/RESULTS.md).
   callback:
     - sb3_cvar.callbacks.EntropyCoefficientOnCVaR:
         levels: {-20: -0.02}
@@ -88,10 +84,9 @@ CappedGuardedMazeDiscrete-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2
-  # Training: the study's winner on this env (benchmarks/results/study.md, arm reference_floor_kl): the paper's
-  # reference-code PPO (rewards / 256, advantages standardised over the rollout and recomputed every epoch,
-  # smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default initialisation), the
-  # advantages' std floored at 1 (raw units) and KL early stopping.
+  # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
+  # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
+  # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).
   training_options:
     reward_scale: 0.00390625
     advantage_normalization: "rollout"

@@ -3,7 +3,8 @@
 #   python -m rl_zoo3.train --algo mix_cvar_pg --env CappedLunarLander-v0 \
 #     -params risk_neutral_model:"'logs/ppo/CappedLunarLander-v0_1/CappedLunarLander-v0.zip'"
 # (MixCVaRPG raises a clear error if it is missing.) The default row lets other envs run with -params only.
-# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update, faster on CPU.
+# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update,
+# faster on CPU.
 
 default:
   n_timesteps: !!float 1e6

@@ -1,6 +1,7 @@
 # Expected-value PPO on this package's environments (the paper's "Expected Value" baseline, alpha = 1),
 # from the paper's appendix tables. Every other env keeps RL Zoo's own ppo.yml.
-# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update, faster on CPU.
+# Networks as in the reference code (separate 256-256 ReLU MLPs, one Adam); fused Adam is the same update,
+# faster on CPU.
 
 CappedBetting-v0:
   n_timesteps: !!float 1e6

@@ -20,9 +20,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["EntropyCoefficientOnCVaR", "EntropyCoefficientSchedule"]
 
-#: Model attribute holding ``ent_coef`` as it was when a schedule first took over (saved with the model).
+#: Model attribute holding ``ent_coef`` as it was when a schedule first took over (saved with the model; a fresh
+#: ``learn()``, one that resets ``num_timesteps``, starts from it again).
 BASE_ATTRIBUTE = "ent_coef_before_schedule"
-#: Model attribute holding the highest batch-CVaR level reached (saved with the model, so a resumed run keeps it).
+#: Model attribute holding the highest batch-CVaR level reached (saved with the model, so a resumed run keeps it; a
+#: fresh ``learn()`` clears it).
 LEVEL_ATTRIBUTE = "ent_coef_cvar_level"
 
 
@@ -31,7 +33,7 @@ def _finite(value: Any, what: str) -> float:
         number = float(value)
     except (TypeError, ValueError):
         number = math.nan
-    if isinstance(value, bool) or not math.isfinite(number):
+    if isinstance(value, (bool, str, bytes)) or not math.isfinite(number):
         raise ValueError(f"{what} must be a finite number, got {value!r}")
     return number
 
@@ -53,6 +55,11 @@ class _EntropyCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._pending = None
+        base = self.model.__dict__.setdefault(BASE_ATTRIBUTE, self.model.ent_coef)
+        if self.model.num_timesteps == 0:
+            # A fresh learn() (reset_num_timesteps): the coefficient it started from, and no CVaR level reached yet.
+            self.model.ent_coef = base
+            self.model.__dict__.pop(LEVEL_ATTRIBUTE, None)
 
     def _on_rollout_start(self) -> None:
         for key, value in (self._pending or {}).items():
@@ -80,10 +87,6 @@ class EntropyCoefficientSchedule(_EntropyCallback):
             raise ValueError(f"schedule must be a non-empty mapping from env steps to ent_coef, got {schedule!r}")
         entries = {_env_steps(k, "schedule's keys"): _finite(v, "schedule's values") for k, v in schedule.items()}
         self.schedule = dict(sorted(entries.items()))
-
-    def _on_training_start(self) -> None:
-        super()._on_training_start()
-        self.model.__dict__.setdefault(BASE_ATTRIBUTE, self.model.ent_coef)
 
     def value(self, num_timesteps: int) -> float:
         """
@@ -137,7 +140,7 @@ class EntropyCoefficientOnCVaR(_EntropyCallback):
         """
         reached = [level for level in self.levels if batch_cvar >= level]
         before = getattr(self.model, LEVEL_ATTRIBUTE, None)
-        if before is not None:
+        if before is not None and float(before) in self.levels:  # (a level of another callback's levels: not ours)
             reached.append(float(before))
         return max(reached) if reached else None
 

@@ -72,9 +72,9 @@ def cases() -> dict[str, tuple[str, str, dict[str, Any]]]:
             for entry in row.get("callback", []):
                 ((name, kwargs),) = entry.items()
                 if name.endswith("EntropyCoefficientSchedule"):
-                    kwargs = {"schedule": {2 * rollout: value for value in kwargs["schedule"].values()}}
+                    kwargs = {"schedule": {2 * rollout: [*kwargs["schedule"].values()][-1]}}
                 elif name.endswith("EntropyCoefficientOnCVaR"):
-                    kwargs = {"levels": {-1000.0: value for value in kwargs["levels"].values()}, "start": 2 * rollout}
+                    kwargs = {"levels": {-1000.0: [*kwargs["levels"].values()][-1]}, "start": 2 * rollout}
                 callbacks.append({name: kwargs})
             if callbacks:
                 overrides["callback"] = callbacks
@@ -86,8 +86,9 @@ def cases() -> dict[str, tuple[str, str, dict[str, Any]]]:
     found["maskable_capped_ppo/CappedGuardedMaze-v0+linear_cap_steps"] = (
         "maskable_capped_ppo", "CappedGuardedMaze-v0", {**maze, **linear},
     )  # fmt: skip
+    vehicle = found["capped_ppo/CappedAutonomousVehicle-v0"][2]
     found["capped_ppo/CappedAutonomousVehicle-v0+uncapped_weight"] = (
-        "capped_ppo", "CappedAutonomousVehicle-v0", {**found["capped_ppo/CappedAutonomousVehicle-v0"][2], "uncapped_weight": 0.1},
+        "capped_ppo", "CappedAutonomousVehicle-v0", {**vehicle, "uncapped_weight": 0.1},
     )  # fmt: skip
     return found
 
@@ -163,7 +164,7 @@ def run_case(algo: str, env_id: str, overrides: dict[str, Any], folder: Path, se
     return {"dumps": capture.dumps, "weights": weights_digest(model)}
 
 
-def run_all(select: Callable[[str], bool] = lambda name: True) -> dict[str, Any]:  # noqa: B008
+def run_all(select: Callable[[str], bool] = lambda name: True) -> dict[str, Any]:
     """:return: ``{case: {"algo", "env", "overrides", "dumps", "weights"}}`` for the selected cases."""
     results = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -38,7 +38,7 @@ def test_a_never_betting_policy_has_the_hand_computed_signal_and_critic_error(re
     # The policy bets 0 (all but certainly), so every value-to-go is 0 and the wealth stays 16 in every round. The
     # best single bet at cap 10 and p = 0.8 stakes 10 of 16 tokens (action 5): 0.8 * min(10, 10) - 0.2 * 10 = 6.0
     # (stakes 8 and 12 give 4.8 and 5.6). The critic predicts a constant 3 * reward_scale, which is 3 raw tokens.
-    agent = _agent(cap=10.0, reward_scale=reward_scale)
+    agent = _agent(cap=10.0, training_options={"reward_scale": reward_scale})
     with th.no_grad():
         agent.policy.action_net.weight.zero_()
         agent.policy.action_net.bias.copy_(th.tensor([60.0] + [0.0] * 8))

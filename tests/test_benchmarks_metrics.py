@@ -89,7 +89,8 @@ def test_batch_curve_groups_episodes_by_a_scheduled_rollout_size(tmp_path: Path)
 
 
 def test_rollout_ends_match_the_rollouts_the_algorithm_collects() -> None:
-    # An independent check of the reconstruction: the rollout sizes a CappedPPO run with a schedule actually has.
+    # An independent check of the reconstruction: the rollout sizes a CappedPPO run actually has (a fixed n_steps:
+    # the n_steps schedule was removed from the package in issue 27; the test above covers recorded runs with one).
     sizes: list[int] = []
 
     class Sizes(BaseCallback):
@@ -100,10 +101,10 @@ def test_rollout_ends_match_the_rollouts_the_algorithm_collects() -> None:
             sizes.append(self.model.rollout_buffer.buffer_size)
 
     env = make_vec_env("CappedBetting-v0", n_envs=3, seed=0)
-    model = CappedPPO("MlpPolicy", env, n_steps=4, batch_size=12, n_epochs=1, n_steps_schedule={24: 10, 60: 2},
-                      policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)  # fmt: skip
+    model = CappedPPO("MlpPolicy", env, n_steps=4, batch_size=12, n_epochs=1, policy_kwargs={"net_arch": [8]},
+                      device="cpu", seed=0)  # fmt: skip
     model.learn(120, callback=Sizes())
-    np.testing.assert_array_equal(metrics.rollout_ends(3, 4, {24: 10, 60: 2}, sum(sizes)), np.cumsum(sizes))
+    np.testing.assert_array_equal(metrics.rollout_ends(3, 4, None, sum(sizes)), np.cumsum(sizes))
 
 
 def test_t_interval_matches_the_textbook_formula() -> None:

@@ -14,6 +14,8 @@ import yaml
 from rl_zoo3.utils import StoreDict
 from stable_baselines3 import PPO
 
+from benchmarks.legacy_params import LEGACY_CAP_KEYS, LEGACY_SCHEDULES, current_params
+from benchmarks.run_grid import yaml_rows
 from benchmarks.study import (
     ARMS,
     STUDY_COLUMNS,
@@ -26,7 +28,7 @@ from benchmarks.study import (
     promote,
 )
 from sb3_cvar.capped_ppo.capped_ppo import ReturnCappingMixin
-from sb3_cvar.common.training import TRAINING_OPTION_DEFAULTS, TrainingOptionsMixin
+from sb3_cvar.common.training import TrainingOptions
 
 
 def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
@@ -46,9 +48,10 @@ def test_table_counts_seeds_at_target_and_ranks_arms_by_them() -> None:
 
 
 def test_arm_params_name_real_constructor_arguments() -> None:
-    known = {*TRAINING_OPTION_DEFAULTS, *inspect.signature(PPO).parameters}
+    # The arms' words: constructor arguments, or the earlier vocabulary's flat options and schedules
+    # (benchmarks.legacy_params translates them for every run).
+    known = {*TrainingOptions().as_dict(), *LEGACY_SCHEDULES, *LEGACY_CAP_KEYS, *inspect.signature(PPO).parameters}
     known |= set(inspect.signature(ReturnCappingMixin.__init__).parameters) - {"self", "ppo_kwargs", "_init_setup_model"}
-    known |= set(inspect.signature(TrainingOptionsMixin.__init__).parameters) - {"self", "args", "kwargs"}
     known.add("n_timesteps")  # RL Zoo's budget key (a diagnosis arm's), which it takes out before the constructor
     for _, params in ARMS.values():
         for item in params:
@@ -72,17 +75,28 @@ def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None
     # overrides a YAML row that ships training options.
     parser = argparse.ArgumentParser()
     parser.add_argument("-params", nargs="+", action=StoreDict, default={})
-    plain = parser.parse_args(["-params", *arm_params("sb3_default")]).params
-    assert {key: plain[key] for key in TRAINING_OPTION_DEFAULTS} == TRAINING_OPTION_DEFAULTS
-    assert plain["target_kl"] is None and plain["vf_coef"] == 0.5 and "ortho_init" not in plain["policy_kwargs"]
-    # The schedules too: an arm means the same whether or not the row ships one (the betting row ships one).
-    schedules = ("n_steps_schedule", "ent_coef_schedule", "ent_coef_cvar_schedule")
-    assert all(plain[key] is None for key in schedules) and plain["ent_coef_cvar_start"] == 0
-    penalised = parser.parse_args(["-params", *arm_params("rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20")]).params
-    assert penalised["ent_coef_cvar_schedule"] == {-20: -0.02} and penalised["ent_coef_cvar_start"] == 700000
-    assert penalised["ent_coef_schedule"] is None
-    winner = parser.parse_args(["-params", *arm_params("reference_floor_kl")]).params
-    assert winner["advantage_std_floor"] == 1.0 and winner["target_kl"] == 0.02
+    # The items as a run passes them: in today's vocabulary, on top of a row (the maze's ships options and an
+    # entropy callback, the betting row an entropy schedule).
+    maze = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
+    betting = yaml_rows("capped_ppo")["CappedBetting-v0"]
+    assert maze["training_options"] and maze["callback"] and betting["callback"]
+
+    def parsed(arm: str, row: dict) -> dict:
+        return parser.parse_args(["-params", *current_params(arm_params(arm), row)]).params
+
+    for row in (maze, betting):
+        plain = parsed("sb3_default", row)
+        assert plain["training_options"] == TrainingOptions().as_dict()
+        assert plain["target_kl"] is None and plain["vf_coef"] == 0.5 and "ortho_init" not in plain["policy_kwargs"]
+        # The schedules too: an arm means the same whether or not the row ships one.
+        assert plain["callback"] == []
+        assert not set(plain) & {*TrainingOptions().as_dict(), *LEGACY_SCHEDULES}
+    penalised = parsed("rfk_ic_0_down_0.5_sharpen_0.02_after_cvar_-20", betting)
+    assert penalised["callback"] == [
+        {"sb3_cvar.callbacks.EntropyCoefficientOnCVaR": {"levels": {-20: -0.02}, "start": 700000}}
+    ]
+    winner = parsed("reference_floor_kl", maze)
+    assert winner["training_options"]["advantage_std_floor"] == 1.0 and winner["target_kl"] == 0.02
     assert "ortho_init=False" in winner["policy_kwargs"]
 
 

@@ -16,7 +16,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_cvar import CappedPPO
-from sb3_cvar.common.capping import adjusted_rewards, cap_step_scale, update_cap
+from sb3_cvar.common.capping import LinearCapStep, adjusted_rewards, cap_step, update_cap
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
@@ -259,52 +259,72 @@ def test_cap_eta_down_is_the_step_only_when_the_var_is_below_the_cap(
     assert _caps_after_two_rollouts(**kwargs) == pytest.approx(caps)
 
 
+def slow_descent_for(env_steps: int, total_timesteps: int, eta_down: float, eta: float) -> Any:
+    """:return: A ``cap_eta_down`` schedule: ``eta_down`` for the first ``env_steps`` of ``learn(total_timesteps)``,
+    then ``eta``."""
+    return lambda progress_remaining: eta_down if (1.0 - progress_remaining) * total_timesteps <= env_steps else eta
+
+
 @pytest.mark.parametrize(
-    ("cap_eta_down_steps", "caps"),
+    ("env_steps", "caps"),
     [
-        # Each rollout is 8 env steps. The first cap update (after step 8) still comes down by cap_eta_down: 9 -> 7;
-        # the second (after step 16) is past the limit and takes cap_eta 1: 7 -> the VaR 1.
+        # Each rollout is 8 env steps of a 16-step learn(). The first cap update (after step 8) still comes down by
+        # 0.25: 9 -> 7; the second (after step 16) is past the 8 steps and takes 1: 7 -> the VaR 1.
         (8, (7.0, 1.0)),
-        # A limit of 16 covers both updates: 9 -> 7 -> 5.5, as with no limit.
+        # 16 steps cover both updates: 9 -> 7 -> 5.5, as a constant cap_eta_down 0.25.
         (16, (7.0, 5.5)),
-        (None, (7.0, 5.5)),
-        # A limit below the first update's step count: cap_eta from the start.
+        # Fewer steps than the first update's: 1 from the start.
         (7, (1.0, 1.0)),
     ],
 )
-def test_cap_eta_down_applies_for_cap_eta_down_steps_env_steps(
-    cap_eta_down_steps: int | None, caps: tuple[float, float]
+def test_a_cap_eta_down_schedule_can_limit_the_slow_descent_to_the_first_env_steps(
+    env_steps: int, caps: tuple[float, float]
 ) -> None:
-    kwargs = dict(initial_cap=9.0, cap_eta=1.0, cap_eta_down=0.25, cap_eta_down_steps=cap_eta_down_steps)
-    assert _caps_after_two_rollouts(**kwargs) == pytest.approx(caps)
+    # What the removed cap_eta_down_steps did, as a schedule of the progress remaining.
+    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
+    model = CappedPPO(
+        "MlpPolicy", scripted_vec_env(scripts), cvar_alpha=0.5, min_cap=-10.0, initial_cap=9.0, cap_eta=1.0,
+        cap_eta_down=slow_descent_for(env_steps, 16, 0.25, 1.0), n_steps=2, batch_size=8, **TINY,
+    )  # fmt: skip
+    record = RecordRollouts()
+    model.learn(16, callback=record)
+    assert (*record.caps[1:], model.cap) == pytest.approx(caps)
 
 
-def test_cap_eta_down_steps_survives_save_load_and_is_checked_on_load(tmp_path) -> None:
-    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_down=0.5, cap_eta_down_steps=300_000, device="cpu")
-    assert CappedPPO("MlpPolicy", "CappedBetting-v0", device="cpu").cap_eta_down_steps is None
+def test_cap_eta_down_steps_was_removed(tmp_path) -> None:
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'cap_eta_down_steps'"):
+        CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_down=0.5, cap_eta_down_steps=300_000, device="cpu")
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_down=0.5, device="cpu")
     model.save(tmp_path / "capped")
-    assert CappedPPO.load(tmp_path / "capped", device="cpu").cap_eta_down_steps == 300_000
-    assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down_steps=None).cap_eta_down_steps is None
-    with pytest.raises(ValueError, match=r"cap_eta_down_steps=300000 limits cap_eta_down, which is None"):
-        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=None)
+    with pytest.raises(ValueError, match=r"CappedPPO\.load: cap_eta_down_steps was removed; use a schedule"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down_steps=300_000)
+    # A model saved with it (before the removal) refuses to load rather than train differently; its default, None, loads.
+    model.cap_eta_down_steps = 300_000
+    model.save(tmp_path / "old")
+    with pytest.raises(ValueError, match=r"saved with cap_eta_down_steps=300000, which was removed"):
+        CappedPPO.load(tmp_path / "old", device="cpu")
+    model.cap_eta_down_steps = None
+    model.save(tmp_path / "old_default")
+    loaded = CappedPPO.load(tmp_path / "old_default", device="cpu")
+    assert loaded.cap_eta_down == 0.5 and "cap_eta_down_steps" not in loaded.__dict__
 
 
 @pytest.mark.parametrize(
-    ("cap_eta_down", "schedule", "caps"),
+    ("cap_eta", "cap_eta_down", "caps"),
     [
         # Four 8-step rollouts of a 32-step learn(), each with returns -3, 1, 5, 9 (VaR_0.5 = 1), from a cap of 9.
         # Linear: the updates after steps 8, 16 and 24 take 3/4, 1/2 and 1/4 of the step (progress remaining):
         # 9 -> 9 + 0.75 (1 - 9) = 3 -> 3 + 0.5 (1 - 3) = 2 -> 2 + 0.25 (1 - 2) = 1.75.
-        (None, "linear", (9.0, 3.0, 2.0, 1.75)),
+        (LinearCapStep(1.0), None, (9.0, 3.0, 2.0, 1.75)),
         # The same factors scale cap_eta_down 0.5: 9 -> 9 - 0.375 * 8 = 6 -> 6 - 0.25 * 5 = 4.75 -> 4.75 - 0.125 * 3.75.
-        (0.5, "linear", (9.0, 6.0, 4.75, 4.28125)),
+        (LinearCapStep(1.0), LinearCapStep(0.5), (9.0, 6.0, 4.75, 4.28125)),
+        # Each step is its own: a constant cap_eta_down 0.5 beside a linear cap_eta: 9 -> 5 -> 3 -> 2.
+        (LinearCapStep(1.0), 0.5, (9.0, 5.0, 3.0, 2.0)),
         # Constant (the paper's rule): the cap is the VaR after the first update.
-        (None, "constant", (9.0, 1.0, 1.0, 1.0)),
+        (1.0, None, (9.0, 1.0, 1.0, 1.0)),
     ],
 )
-def test_cap_eta_schedule_linear_scales_both_steps_by_the_progress_remaining(
-    cap_eta_down: float | None, schedule: str, caps: tuple[float, ...]
-) -> None:
+def test_linear_cap_steps_scale_by_the_progress_remaining(cap_eta: Any, cap_eta_down: Any, caps: tuple[float, ...]) -> None:
     scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
     model = CappedPPO(
         "MlpPolicy",
@@ -312,9 +332,8 @@ def test_cap_eta_schedule_linear_scales_both_steps_by_the_progress_remaining(
         cvar_alpha=0.5,
         min_cap=-10.0,
         initial_cap=9.0,
-        cap_eta=1.0,
+        cap_eta=cap_eta,
         cap_eta_down=cap_eta_down,
-        cap_eta_schedule=schedule,
         n_steps=2,
         batch_size=8,
         **TINY,
@@ -324,22 +343,68 @@ def test_cap_eta_schedule_linear_scales_both_steps_by_the_progress_remaining(
     assert record.caps == pytest.approx(list(caps))
 
 
-def test_cap_step_scale_is_the_progress_remaining_clipped_to_0_1() -> None:
-    assert cap_step_scale("constant", 900, 1000) == 1.0
-    assert cap_step_scale("linear", 0, 1000) == 1.0
-    assert cap_step_scale("linear", 250, 1000) == pytest.approx(0.75)
-    assert cap_step_scale("linear", 1200, 1000) == 0.0
-    assert cap_step_scale("linear", 10, 0) == 1.0
+def test_a_cap_step_past_the_end_of_learn_is_zero() -> None:
+    # learn(30) in 8-step rollouts runs four, the last to 32 env steps: its progress remaining, 1 - 32/30, is clipped
+    # to 0, so the linear step is 0 there and the cap keeps the value of the third update.
+    scripts = [[[-1.0, -2.0]], [[0.5, 0.5]], [[5.0, 0.0]], [[4.0, 5.0]]]
+    model = CappedPPO(
+        "MlpPolicy", scripted_vec_env(scripts), cvar_alpha=0.5, min_cap=-10.0, initial_cap=9.0, cap_eta=LinearCapStep(1.0),
+        n_steps=2, batch_size=8, **TINY,
+    )  # fmt: skip
+    record = RecordRollouts()
+    model.learn(30, callback=record)
+    expected = [9.0]
+    for steps in (8, 16, 24):
+        expected.append(expected[-1] + (1 - steps / 30) * (1.0 - expected[-1]))
+    assert record.caps == pytest.approx(expected)
+    assert model.num_timesteps == 32 and model.cap == pytest.approx(expected[-1])
 
 
-def test_cap_eta_schedule_survives_save_load_and_is_checked_on_load(tmp_path) -> None:
-    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_schedule="linear", device="cpu")
-    assert CappedPPO("MlpPolicy", "CappedBetting-v0", device="cpu").cap_eta_schedule == "constant"
+def test_cap_step_is_a_number_or_a_schedule_of_the_progress_remaining() -> None:
+    assert cap_step(0.3, 0.1, "cap_eta") == 0.3  # a number ignores the progress
+    assert cap_step(LinearCapStep(0.5), 1.0, "cap_eta") == 0.5
+    assert cap_step(LinearCapStep(0.5), 0.25, "cap_eta") == pytest.approx(0.125)
+    assert cap_step(LinearCapStep(0.5), 0.0, "cap_eta") == 0.0
+    assert cap_step(lambda progress: 0.1 + 0.0 * progress, 0.5, "cap_eta") == pytest.approx(0.1)
+    with pytest.raises(ValueError, match=r"cap_eta_down's schedule must return a number in \[0, 1\], got 1.5 at progress 0.5"):
+        cap_step(lambda progress: 1.5, 0.5, "cap_eta_down")
+    with pytest.raises(ValueError, match=r"cap_eta's schedule must return a number in \[0, 1\], got 'x'"):
+        cap_step(lambda progress: "x", 0.5, "cap_eta")
+    assert LinearCapStep(0.2) == LinearCapStep(0.2) != LinearCapStep(0.3)
+    assert repr(LinearCapStep(0.2)) == "LinearCapStep(0.2)"
+    for bad in (0.0, 1.5, "fast"):
+        with pytest.raises(ValueError, match=r"LinearCapStep's initial must be"):
+            LinearCapStep(bad)  # type: ignore[arg-type]
+
+
+def test_linear_cap_steps_survive_save_load_and_are_checked_on_load(tmp_path) -> None:
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta=LinearCapStep(0.5), cap_eta_down=LinearCapStep(0.25),
+                      device="cpu")  # fmt: skip
     model.save(tmp_path / "capped")
-    assert CappedPPO.load(tmp_path / "capped", device="cpu").cap_eta_schedule == "linear"
-    assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_schedule="constant").cap_eta_schedule == "constant"
-    with pytest.raises(ValueError, match=r"cap_eta_schedule must be one of"):
-        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_schedule="cos")
+    loaded = CappedPPO.load(tmp_path / "capped", device="cpu")
+    assert (loaded.cap_eta, loaded.cap_eta_down) == (LinearCapStep(0.5), LinearCapStep(0.25))
+    assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta=0.5).cap_eta == 0.5
+    with pytest.raises(ValueError, match=r"cap_eta's schedule must return a number in \[0, 1\]"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta=lambda progress: 2.0)
+
+
+def test_cap_eta_schedule_was_removed_and_models_saved_with_it_load_with_linear_steps(tmp_path) -> None:
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'cap_eta_schedule'"):
+        CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta_schedule="linear", device="cpu")
+    model = CappedPPO("MlpPolicy", "CappedBetting-v0", cap_eta=0.5, cap_eta_down=0.25, device="cpu")
+    model.save(tmp_path / "capped")
+    with pytest.raises(ValueError, match=r"CappedPPO\.load: cap_eta_schedule was removed; use cap_eta=LinearCapStep\(eta\)"):
+        CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_schedule="constant")
+    # Models saved before the removal: "linear" loads as LinearCapStep steps (both), "constant" as the numbers.
+    for schedule, expected in (("linear", (LinearCapStep(0.5), LinearCapStep(0.25))), ("constant", (0.5, 0.25))):
+        model.cap_eta_schedule = schedule
+        model.save(tmp_path / schedule)
+        loaded = CappedPPO.load(tmp_path / schedule, device="cpu")
+        assert (loaded.cap_eta, loaded.cap_eta_down) == expected
+        assert "cap_eta_schedule" not in loaded.__dict__
+    model.cap_eta_down = None
+    model.save(tmp_path / "linear_without_down")
+    assert CappedPPO.load(tmp_path / "linear_without_down", device="cpu").cap_eta_down is None
 
 
 def test_update_cap_floors_a_cap_that_comes_down_by_cap_eta_down() -> None:
@@ -355,7 +420,7 @@ def test_cap_eta_down_survives_save_load_and_can_be_changed_on_load(tmp_path) ->
     model.save(tmp_path / "capped")
     assert CappedPPO.load(tmp_path / "capped", device="cpu").cap_eta_down == 0.3
     assert CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=None).cap_eta_down is None
-    with pytest.raises(ValueError, match=r"cap_eta_down must be None or in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"cap_eta_down must be None, a schedule or in \(0, 1\]"):
         CappedPPO.load(tmp_path / "capped", device="cpu", cap_eta_down=0.0)
 
 
@@ -423,9 +488,10 @@ def test_learn_resumes_episodes_mid_way_without_reset() -> None:
         ({"cvar_alpha": 0.0}, r"cvar_alpha must be in \(0, 1\]"),
         ({"cvar_alpha": 1.5}, r"cvar_alpha must be in \(0, 1\]"),
         ({"cvar_alpha": float("nan")}, r"cvar_alpha must be in \(0, 1\]"),
-        ({"cap_eta": 0.0}, r"cap_eta must be in \(0, 1\]"),
-        ({"cap_eta": 1.01}, r"cap_eta must be in \(0, 1\]"),
-        ({"cap_eta": "fast"}, r"cap_eta must be a number in \(0, 1\]"),
+        ({"cap_eta": 0.0}, r"cap_eta must be a schedule or in \(0, 1\]"),
+        ({"cap_eta": 1.01}, r"cap_eta must be a schedule or in \(0, 1\]"),
+        ({"cap_eta": "fast"}, r"cap_eta must be a schedule or a number in \(0, 1\]"),
+        ({"cap_eta": lambda progress: 1.5}, r"cap_eta's schedule must return a number in \[0, 1\], got 1.5 at progress 1.0"),
         ({"min_cap": float("inf")}, r"min_cap must be a finite number"),
         ({"min_cap": float("nan")}, r"min_cap must be a finite number"),
         ({"initial_cap": float("-inf")}, r"initial_cap must be a finite number"),
@@ -433,15 +499,11 @@ def test_learn_resumes_episodes_mid_way_without_reset() -> None:
         ({"uncapped_weight": 1.0}, r"uncapped_weight must be in \[0, 1\)"),
         ({"uncapped_weight": -0.1}, r"uncapped_weight must be in \[0, 1\)"),
         ({"uncapped_weight": "some"}, r"uncapped_weight must be a number in \[0, 1\)"),
-        ({"cap_eta_down": 0.0}, r"cap_eta_down must be None or in \(0, 1\]"),
-        ({"cap_eta_down": 1.5}, r"cap_eta_down must be None or in \(0, 1\]"),
-        ({"cap_eta_down": "slow"}, r"cap_eta_down must be None or a number in \(0, 1\]"),
-        ({"cap_eta_down": 0.5, "cap_eta_down_steps": 0}, r"cap_eta_down_steps must be None or an integer >= 1"),
-        ({"cap_eta_down": 0.5, "cap_eta_down_steps": 1.5}, r"cap_eta_down_steps must be None or an integer >= 1"),
-        ({"cap_eta_down": 0.5, "cap_eta_down_steps": True}, r"cap_eta_down_steps must be None or an integer >= 1"),
-        ({"cap_eta_down_steps": 1000}, r"cap_eta_down_steps=1000 limits cap_eta_down, which is None"),
-        ({"cap_eta_schedule": "cosine"}, r"cap_eta_schedule must be one of \('constant', 'linear'\), got 'cosine'"),
-        ({"cap_eta_schedule": None}, r"cap_eta_schedule must be one of \('constant', 'linear'\), got None"),
+        ({"cap_eta_down": 0.0}, r"cap_eta_down must be None, a schedule or in \(0, 1\]"),
+        ({"cap_eta_down": 1.5}, r"cap_eta_down must be None, a schedule or in \(0, 1\]"),
+        ({"cap_eta_down": "slow"}, r"cap_eta_down must be None, a schedule or a number in \(0, 1\]"),
+        ({"cap_eta_down": lambda progress: -0.1}, r"cap_eta_down's schedule must return a number in \[0, 1\], got -0.1"),
+        ({"training_options": {"value_loss": "l1"}}, r"training_options\.value_loss must be one of"),
     ],
 )
 def test_bad_input_is_a_clear_error_at_construction(kwargs: dict, message: str) -> None:

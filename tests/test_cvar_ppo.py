@@ -9,7 +9,7 @@ from scripted_envs import MaskedScriptedEnv, ScriptedRewardEnv, expected_masks, 
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_cvar import CVaRPPO, MaskableCVaRPPO
-from sb3_cvar.common.buffers import MaskableMaskedRolloutBuffer, MaskedRolloutBuffer
+from sb3_cvar.common.buffers import MaskableSelectedRolloutBuffer, SelectedRolloutBuffer
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
@@ -83,7 +83,7 @@ def test_minibatches_contain_only_selected_transitions(algo: type[CVaRPPO]) -> N
     model = make_model(algo, cvar_alpha=0.3, n_steps=6, batch_size=3)
     model.learn(6 * len(SCRIPTS))  # one rollout; the buffer keeps its contents and mask after train()
     buffer = model.rollout_buffer
-    assert isinstance(buffer, MaskableMaskedRolloutBuffer if algo is MaskableCVaRPPO else MaskedRolloutBuffer)
+    assert isinstance(buffer, MaskableSelectedRolloutBuffer if algo is MaskableCVaRPPO else SelectedRolloutBuffer)
     selected = buffer.observations.reshape(-1, 2)[buffer.selected_indices()]  # buffer is flattened by now
     batches = list(buffer.get(batch_size=3))
     seen = th.cat([batch.observations for batch in batches]).numpy()
@@ -101,7 +101,7 @@ def test_minibatches_contain_only_selected_transitions(algo: type[CVaRPPO]) -> N
 def test_a_trailing_one_transition_minibatch_joins_the_previous_one(n_selected: int, sizes: list[int]) -> None:
     from gymnasium import spaces
 
-    buffer = MaskedRolloutBuffer(5, spaces.Box(-1, 1, (2,)), spaces.Discrete(2), device="cpu", n_envs=2)
+    buffer = SelectedRolloutBuffer(5, spaces.Box(-1, 1, (2,)), spaces.Discrete(2), device="cpu", n_envs=2)
     for _ in range(5):
         buffer.add(np.zeros((2, 2)), np.zeros((2, 1)), np.zeros(2), np.zeros(2), th.zeros(2), th.zeros(2))
     mask = np.zeros((5, 2), dtype=bool)
@@ -147,11 +147,11 @@ def test_bad_alpha_is_a_clear_error(alpha: object) -> None:
 def test_plain_rollout_buffer_class_is_refused() -> None:
     from stable_baselines3.common.buffers import RolloutBuffer
 
-    with pytest.raises(ValueError, match=r"rollout_buffer_class must be MaskedRolloutBuffer"):
+    with pytest.raises(ValueError, match=r"rollout_buffer_class must be SelectedRolloutBuffer"):
         CVaRPPO("MlpPolicy", "CappedBetting-v0", rollout_buffer_class=RolloutBuffer)
     # A selection buffer without action masks cannot serve MaskablePPO's rollouts.
-    with pytest.raises(ValueError, match=r"rollout_buffer_class must be MaskableMaskedRolloutBuffer"):
-        MaskableCVaRPPO("MlpPolicy", "CappedAutonomousVehicle-v0", rollout_buffer_class=MaskedRolloutBuffer)
+    with pytest.raises(ValueError, match=r"rollout_buffer_class must be MaskableSelectedRolloutBuffer"):
+        MaskableCVaRPPO("MlpPolicy", "CappedAutonomousVehicle-v0", rollout_buffer_class=SelectedRolloutBuffer)
 
 
 @pytest.mark.parametrize("algo", ALGOS)
@@ -166,3 +166,11 @@ def test_save_load_round_trip(tmp_path, algo: type[CVaRPPO]) -> None:
     assert np.array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     loaded.learn(6 * len(SCRIPTS), reset_num_timesteps=False)
     assert loaded.num_timesteps == 3 * 6 * len(SCRIPTS)
+
+
+def test_the_buffers_names_before_issue_27_still_load() -> None:
+    # Saved models name their rollout buffer class; the "Masked..." names (the selection) stay importable.
+    from sb3_cvar.common import buffers
+
+    assert buffers.MaskedRolloutBuffer is buffers.SelectedRolloutBuffer
+    assert buffers.MaskableMaskedDictRolloutBuffer is buffers.MaskableSelectedDictRolloutBuffer

@@ -35,3 +35,40 @@ def test_ci_reads_its_commands_from_the_readme() -> None:
     assert _readme_command(text, "slow-test-command").startswith("python -m pytest -m slow")
     ci = (README.parent / ".ci" / "run").read_text()
     assert "readme_command test-command" in ci and "readme_command slow-test-command" in ci
+
+
+def test_the_training_options_table_lists_every_field_at_its_default() -> None:
+    import dataclasses
+
+    from sb3_cvar import TrainingOptions
+
+    text = README.read_text()
+    table = text[text.index("| field | default (SB3) | alternative |") :].split("\n\n")[0].splitlines()[2:]
+    rows = {line.split("|")[1].strip().strip("`"): line.split("|")[2].strip() for line in table}
+    fields = {field.name: field.default for field in dataclasses.fields(TrainingOptions)}
+    assert list(rows) == list(fields)
+    for name, default in fields.items():
+        assert rows[name].startswith(f"`{default!r}`".replace("'", '"')), (name, rows[name])
+
+
+def _argument_table(text: str) -> dict[str, str]:
+    table = text[text.index("| argument | default | what it is |") :].split("\n\n")[0].splitlines()[2:]
+    return {line.split("|")[1].strip().strip("`"): line.split("|")[2].strip().strip("`") for line in table}
+
+
+def test_the_capped_ppo_argument_table_is_its_signature_beyond_ppos() -> None:
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    from sb3_cvar import CappedPPO
+
+    ppo = set(inspect.signature(PPO.__init__).parameters)
+    extras = {
+        name: parameter.default
+        for name, parameter in inspect.signature(CappedPPO.__init__).parameters.items()
+        if name not in ppo
+    }
+    table = _argument_table(README.read_text())
+    assert list(table) == list(extras)
+    assert {name: table[name] for name in extras} == {name: repr(default) for name, default in extras.items()}

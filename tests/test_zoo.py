@@ -10,6 +10,7 @@ from zoo_cli import SMALL, run, train_args
 
 from benchmarks.run_grid import yaml_rows
 from sb3_cvar import CappedPPO, MaskableCappedPPO, MaskableCVaRPPO
+from sb3_cvar.common.training import TrainingOptions
 
 pytestmark = pytest.mark.slow
 
@@ -39,15 +40,17 @@ def test_capped_ppo_trains_with_shipped_hyperparameters_and_params_override(capp
     assert config["learning_rate"] == row["learning_rate"] == "lin_1e-3"  # the study's decay (the paper's is constant)
     assert config["cap_eta"] == row["cap_eta"] == 1.0  # the study's η (the paper's is 0.2)
     assert config["max_grad_norm"] == 1.0 and config["ent_coef"] == 1e-5
-    # The study's entropy penalty from 400k (a YAML mapping, so integer keys), through config.yml to the model.
-    assert config["ent_coef_schedule"] == row["ent_coef_schedule"] == {400_000: -0.03}
+    # The study's entropy penalty from 400k, a callback of the row (a YAML mapping, so integer keys), in config.yml.
+    schedule = [{"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": {400_000: -0.03}}}]
+    assert config["callback"] == row["callback"] == schedule
     # ... and -params overrides as usual.
     assert config["min_cap"] == -16
     from sb3_cvar import CappedPPO
 
     model = CappedPPO.load(capped_run / "CappedBetting-v0.zip", device="cpu")
     assert model.min_cap == -16.0 and model.cap >= -16.0
-    assert model.ent_coef_schedule == {400_000: -0.03}
+    # The callback ran (it keeps the coefficient it started from on the model); before 400k steps it is unchanged.
+    assert model.ent_coef_before_schedule == model.ent_coef == 1e-5
     # The zoo turned "lin_1e-3" into a linear schedule from 1e-3 to 0.
     assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.25) == pytest.approx(2.5e-4)
     assert len(list(capped_run.glob("*.monitor.csv"))) == 2
@@ -70,7 +73,8 @@ def test_cvar_ppo_trains_with_shipped_hyperparameters(tmp_path: Path) -> None:
     assert row["n_epochs"] == 10  # (this test's -params train 1 epoch)
     # ... and its 20,000-step rollouts with the entropy penalty from 400k (study arm lin_lr_ep_10_20k_sharpen_0.03).
     assert row["n_steps"] == 2000
-    assert config["ent_coef_schedule"] == row["ent_coef_schedule"] == {400_000: -0.03}
+    schedule = [{"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": {400_000: -0.03}}}]
+    assert config["callback"] == row["callback"] == schedule
     assert "min_cap" not in config
 
 
@@ -223,12 +227,13 @@ def test_masked_maze_rows_carry_their_per_run_entropy_penalty(algo: str, algo_cl
     with open(run_dir / "CappedGuardedMaze-v0" / "config.yml") as file:
         config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
     row = yaml_rows(algo)["CappedGuardedMaze-v0"]
-    assert config["ent_coef_cvar_schedule"] == row["ent_coef_cvar_schedule"] == {-20: -0.02}
-    assert config["ent_coef_cvar_start"] == row["ent_coef_cvar_start"] == 700000
+    penalty = [{"sb3_cvar.callbacks.EntropyCoefficientOnCVaR": {"levels": {-20: -0.02}, "start": 700000}}]
+    assert config["callback"] == row["callback"] == penalty
     model = algo_class.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
-    assert model.ent_coef_cvar_schedule == {-20.0: -0.02} and model.ent_coef_cvar_start == 700000
+    # The row's training options, a mapping in the YAML, are the model's (saved and loaded with it).
+    assert model.training_options == TrainingOptions(**row["training_options"])
     # Two updates of an unseeded, untrained policy: a batch reached -20 in one CI run and not in others, so the run's
-    # level is either none or the row's only one.
+    # level (kept on the model by the callback) is either none or the row's only one.
     assert model.ent_coef_cvar_level in (None, -20.0)
 
 

@@ -19,14 +19,16 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_cvar.common.capping import (
+    REMOVED_CAP_ARGUMENTS,
     CapStep,
-    LinearCapStep,
     adjusted_rewards,
     cap_step,
     check_cap_eta_down,
     check_cap_params,
     check_min_cap_estimate,
+    check_removed_arguments,
     check_uncapped_weight,
+    translate_saved_cap_steps,
     update_cap,
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardAdjustment
@@ -51,34 +53,6 @@ _RISK_ARGUMENTS = (
     "uncapped_weight",
     "cap_eta_down",
 )
-#: Arguments of earlier versions, and what replaced each (a model saved with them still loads, see ``load``).
-REMOVED_ARGUMENTS = {
-    "cap_eta_schedule": "cap_eta=LinearCapStep(eta) (RL Zoo: cap_eta: lin_<eta>), and cap_eta_down likewise",
-    "cap_eta_down_steps": "a schedule for cap_eta_down (a function of the progress remaining)",
-}
-
-
-def _check_removed(arguments: dict[str, Any], where: str) -> None:
-    for name, replacement in REMOVED_ARGUMENTS.items():
-        if name in arguments:
-            raise ValueError(f"{where}: {name} was removed; use {replacement}")
-
-
-def _translate_saved_schedules(data: dict[str, Any], path: Any) -> dict[str, Any]:
-    """The risk attributes of a model saved with ``cap_eta_schedule`` / ``cap_eta_down_steps``, in today's terms."""
-    translated = {}
-    if data.get("cap_eta_schedule", "constant") == "linear":
-        translated["cap_eta"] = LinearCapStep(data["cap_eta"])
-        if data.get("cap_eta_down") is not None:
-            translated["cap_eta_down"] = LinearCapStep(data["cap_eta_down"])
-    if data.get("cap_eta_down_steps") is not None:
-        raise ValueError(
-            f"{path}: saved with cap_eta_down_steps={data['cap_eta_down_steps']}, which was removed; load it with "
-            "cap_eta_down=<a schedule> (a function of the progress remaining) or cap_eta_down=None"
-        )
-    return translated
-
-
 class ReturnCappingMixin(EpisodeReturnMixin):
     """
     Return Capping on top of any SB3 PPO-style on-policy algorithm (put it first in the bases): the constructor
@@ -113,7 +87,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
-        _check_removed(ppo_kwargs, type(self).__name__)
+        check_removed_arguments(ppo_kwargs, type(self).__name__)
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
         uncapped_weight = check_uncapped_weight(uncapped_weight)
         cap_eta_down = check_cap_eta_down(cap_eta_down)
@@ -208,9 +182,9 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         :return: The model.
         :raises ValueError: For a removed argument, or a model saved with ``cap_eta_down_steps``.
         """
-        _check_removed(kwargs, f"{cls.__name__}.load")
+        check_removed_arguments(kwargs, f"{cls.__name__}.load")
         data = read_model_data(path, custom_objects, cls.__name__)
-        data = {**data, **_translate_saved_schedules(data, path)}
+        data = {**data, **translate_saved_cap_steps(data, path)}
         resume = "cap" in data
         defaults = inspect.signature(ReturnCappingMixin.__init__).parameters
         merged = {key: kwargs.get(key, data.get(key, defaults[key].default)) for key in _RISK_ARGUMENTS}
@@ -229,7 +203,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         )
         merged["uncapped_weight"] = check_uncapped_weight(merged["uncapped_weight"])
         merged["cap_eta_down"] = check_cap_eta_down(merged["cap_eta_down"])
-        for key in (*_RISK_ARGUMENTS, *REMOVED_ARGUMENTS):
+        for key in (*_RISK_ARGUMENTS, *REMOVED_CAP_ARGUMENTS):
             kwargs.pop(key, None)
         if not resume:
             kwargs.pop("cap", None)
@@ -243,7 +217,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             **kwargs,
         )
         model.__dict__.update(merged)
-        for key in REMOVED_ARGUMENTS:
+        for key in REMOVED_CAP_ARGUMENTS:
             model.__dict__.pop(key, None)
         if resume:
             if isinstance(model.min_cap, float):

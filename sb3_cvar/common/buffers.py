@@ -1,8 +1,10 @@
 """Rollout buffers whose minibatches are drawn from a selected subset of transitions (CVaR-PPO, CVaR-PG).
 
 In the style of sb3-contrib's ``MaskableRolloutBuffer``: a subclass that adds one array and changes ``get()``,
-so that SB3's ``PPO.train()`` runs unchanged on the selected transitions only. "Masked" here means the *transition
-selection* mask; the ``Maskable...`` versions also store sb3-contrib's *invalid-action* masks, for ``MaskablePPO``.
+so that SB3's ``PPO.train()`` runs unchanged on the selected transitions only. "Selected" names the *transition
+selection* (``set_mask``); "Maskable", as in sb3-contrib, the *invalid-action* masks the ``Maskable...`` versions also
+store, for ``MaskablePPO``. The names before issue 27 (``MaskedRolloutBuffer`` ...) stay as aliases, so that models
+saved with them load.
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ from sb3_contrib.common.maskable.buffers import MaskableDictRolloutBuffer, Maska
 from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 
 __all__ = [
-    "MaskableMaskedDictRolloutBuffer",
-    "MaskableMaskedRolloutBuffer",
-    "MaskedDictRolloutBuffer",
-    "MaskedRolloutBuffer",
+    "MaskableSelectedDictRolloutBuffer",
+    "MaskableSelectedRolloutBuffer",
+    "SelectedDictRolloutBuffer",
+    "SelectedRolloutBuffer",
     "check_buffer_class",
     "default_buffer_class",
     "flatten_rollout",
@@ -73,7 +75,7 @@ def flatten_rollout(buffer: Any) -> None:
     buffer.generator_ready = True
 
 
-class _MaskedGetMixin:
+class _SelectedTransitionsMixin:
     """``get()`` that permutes only the transitions with ``sample_mask[step, env] == True``."""
 
     buffer_size: int
@@ -123,7 +125,7 @@ class _MaskedGetMixin:
             yield self._get_samples(indices[start:stop])  # type: ignore[attr-defined]
 
 
-class MaskedRolloutBuffer(_MaskedGetMixin, RolloutBuffer):
+class SelectedRolloutBuffer(_SelectedTransitionsMixin, RolloutBuffer):
     """
     ``RolloutBuffer`` whose ``get()`` yields minibatches of the selected transitions only.
 
@@ -131,7 +133,7 @@ class MaskedRolloutBuffer(_MaskedGetMixin, RolloutBuffer):
     """
 
 
-class MaskedDictRolloutBuffer(_MaskedGetMixin, DictRolloutBuffer):
+class SelectedDictRolloutBuffer(_SelectedTransitionsMixin, DictRolloutBuffer):
     """
     ``DictRolloutBuffer`` whose ``get()`` yields minibatches of the selected transitions only.
 
@@ -139,7 +141,7 @@ class MaskedDictRolloutBuffer(_MaskedGetMixin, DictRolloutBuffer):
     """
 
 
-class MaskableMaskedRolloutBuffer(_MaskedGetMixin, MaskableRolloutBuffer):
+class MaskableSelectedRolloutBuffer(_SelectedTransitionsMixin, MaskableRolloutBuffer):
     """
     sb3-contrib's ``MaskableRolloutBuffer`` (it stores invalid-action masks) whose ``get()`` yields minibatches of
     the selected transitions only, for :class:`~sb3_cvar.MaskableCVaRPPO`.
@@ -148,5 +150,12 @@ class MaskableMaskedRolloutBuffer(_MaskedGetMixin, MaskableRolloutBuffer):
     """
 
 
-class MaskableMaskedDictRolloutBuffer(_MaskedGetMixin, MaskableDictRolloutBuffer):
-    """The ``Dict``-observation version of :class:`MaskableMaskedRolloutBuffer`."""
+class MaskableSelectedDictRolloutBuffer(_SelectedTransitionsMixin, MaskableDictRolloutBuffer):
+    """The ``Dict``-observation version of :class:`MaskableSelectedRolloutBuffer`."""
+
+
+# The names before issue 27 ("Masked" for the selection), kept so that a model saved with one of them loads.
+MaskedRolloutBuffer = SelectedRolloutBuffer
+MaskedDictRolloutBuffer = SelectedDictRolloutBuffer
+MaskableMaskedRolloutBuffer = MaskableSelectedRolloutBuffer
+MaskableMaskedDictRolloutBuffer = MaskableSelectedDictRolloutBuffer

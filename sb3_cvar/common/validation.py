@@ -87,8 +87,9 @@ def check_raw_rewards(env: GymEnv | None, algo: str) -> None:
                 f"{algo}: the env is wrapped in gymnasium's {wrapper_class.__name__} (env copies {indices}); returns, "
                 "caps, VaR and CVaR are computed from the rewards the algorithm sees, so they are in that wrapper's "
                 "units, not the env's own, and a clipped or running-normalised return no longer ranks episodes as the "
-                "raw return does. Remove the wrapper (CappedPPO and CVaRPPO take reward_scale to rescale what the "
-                "optimiser sees while keeping raw units), or set min_cap and initial_cap in the wrapped units.",
+                "raw return does. Remove the wrapper (CappedPPO and CVaRPPO take training_options={'reward_scale': ...} "
+                "to rescale what the optimiser sees while keeping raw units), or set min_cap and initial_cap in the "
+                "wrapped units.",
                 UserWarning,
                 stacklevel=3,
             )

@@ -14,10 +14,10 @@ from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticP
 from stable_baselines3.common.type_aliases import GymEnv, PyTorchObs, Schedule
 
 from sb3_cvar.common.buffers import (
-    MaskableMaskedDictRolloutBuffer,
-    MaskableMaskedRolloutBuffer,
-    MaskedDictRolloutBuffer,
-    MaskedRolloutBuffer,
+    MaskableSelectedDictRolloutBuffer,
+    MaskableSelectedRolloutBuffer,
+    SelectedDictRolloutBuffer,
+    SelectedRolloutBuffer,
     check_buffer_class,
     default_buffer_class,
 )
@@ -141,25 +141,25 @@ class _EpisodeWeightsMixin:
         return CVaRPGSamples(samples.observations, samples.actions, weights, getattr(samples, "action_masks", None))
 
 
-class CVaRPGRolloutBuffer(_EpisodeWeightsMixin, MaskedRolloutBuffer):  # type: ignore[misc]
+class CVaRPGRolloutBuffer(_EpisodeWeightsMixin, SelectedRolloutBuffer):  # type: ignore[misc]
     """
-    :class:`~sb3_cvar.common.buffers.MaskedRolloutBuffer` whose minibatches also carry each transition's
+    :class:`~sb3_cvar.common.buffers.SelectedRolloutBuffer` whose minibatches also carry each transition's
     Equation 6 factor ``R_i - VaR̂`` (:class:`CVaRPGSamples`). Takes ``RolloutBuffer``'s arguments.
     """
 
 
-class CVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, MaskedDictRolloutBuffer):  # type: ignore[misc]
+class CVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, SelectedDictRolloutBuffer):  # type: ignore[misc]
     """The ``Dict``-observation version of :class:`CVaRPGRolloutBuffer`."""
 
 
-class MaskableCVaRPGRolloutBuffer(_EpisodeWeightsMixin, MaskableMaskedRolloutBuffer):  # type: ignore[misc]
+class MaskableCVaRPGRolloutBuffer(_EpisodeWeightsMixin, MaskableSelectedRolloutBuffer):  # type: ignore[misc]
     """
     :class:`CVaRPGRolloutBuffer` that also stores sb3-contrib's invalid-action masks (minibatches carry them as
     ``action_masks``), for :class:`~sb3_cvar.MaskableCVaRPG`. Takes ``MaskableRolloutBuffer``'s arguments.
     """
 
 
-class MaskableCVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, MaskableMaskedDictRolloutBuffer):  # type: ignore[misc]
+class MaskableCVaRPGDictRolloutBuffer(_EpisodeWeightsMixin, MaskableSelectedDictRolloutBuffer):  # type: ignore[misc]
     """The ``Dict``-observation version of :class:`MaskableCVaRPGRolloutBuffer`."""
 
 

@@ -15,8 +15,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_cvar.common.buffers import (
-    MaskedDictRolloutBuffer,
-    MaskedRolloutBuffer,
+    SelectedDictRolloutBuffer,
+    SelectedRolloutBuffer,
     check_buffer_class,
     default_buffer_class,
 )
@@ -55,8 +55,8 @@ class CVaRPPOMixin(EpisodeReturnMixin):
     """
 
     #: The selection buffers this algorithm accepts: (flat observations, ``Dict`` observations).
-    selection_buffer_classes: tuple[type, type] = (MaskedRolloutBuffer, MaskedDictRolloutBuffer)
-    rollout_buffer: MaskedRolloutBuffer | MaskedDictRolloutBuffer
+    selection_buffer_classes: tuple[type, type] = (SelectedRolloutBuffer, SelectedDictRolloutBuffer)
+    rollout_buffer: SelectedRolloutBuffer | SelectedDictRolloutBuffer
     #: The kinds of saved model ``load`` takes (their ``Maskable`` versions for MaskableCVaRPPO): a resume, then
     #: warm starts (policy and value function kept, the masked buffer installed).
     _load_families: tuple[str, ...] = ("CVaRPPO", "PPO", "CappedPPO")
@@ -119,7 +119,7 @@ class CVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, PPO):  # type: ignore[misc]
     CVaR-PPO: the PPO clipped objective (policy and value loss) over the transitions of the worst-α episodes only.
 
     After each rollout, the episodes that finished in it are ranked by uncapped return; minibatches are drawn only
-    from the transitions of those with return ``<= VaR̂_α`` (a :class:`~sb3_cvar.common.buffers.MaskedRolloutBuffer`),
+    from the transitions of those with return ``<= VaR̂_α`` (a :class:`~sb3_cvar.common.buffers.SelectedRolloutBuffer`),
     so ``PPO.train()`` runs unchanged. A rollout in which no episode finished (or, with ``normalize_advantage``, only
     one transition was selected) skips the update with a warning. A trailing one-transition minibatch joins the
     one before it.

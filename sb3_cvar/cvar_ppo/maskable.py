@@ -11,7 +11,7 @@ from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_cvar.common.buffers import MaskableMaskedDictRolloutBuffer, MaskableMaskedRolloutBuffer
+from sb3_cvar.common.buffers import MaskableSelectedDictRolloutBuffer, MaskableSelectedRolloutBuffer
 from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
 from sb3_cvar.cvar_ppo.cvar_ppo import CVaRPPOMixin
 
@@ -23,7 +23,7 @@ class MaskableCVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, MaskablePPO):  # ty
     :class:`~sb3_cvar.CVaRPPO` whose policy never takes an action the env's ``action_masks()`` forbids: the
     like-for-like CVaR-PPO baseline for :class:`~sb3_cvar.MaskableCappedPPO` on the grid envs (the paper's reference
     code masks invalid moves). Minibatches come from the worst-α episodes' transitions of a
-    :class:`~sb3_cvar.common.buffers.MaskableMaskedRolloutBuffer`, which also keeps the action masks that
+    :class:`~sb3_cvar.common.buffers.MaskableSelectedRolloutBuffer`, which also keeps the action masks that
     ``MaskablePPO.train()`` needs. Everything else is :class:`~sb3_cvar.CVaRPPO`'s (arguments, logged keys), with
     MaskablePPO's policies and ``learn(use_masking=True)``; evaluate with ``model.predict(obs, action_masks=...)``.
 
@@ -55,7 +55,7 @@ class MaskableCVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, MaskablePPO):  # ty
     :param _init_setup_model: As MaskablePPO's.
     """
 
-    selection_buffer_classes = (MaskableMaskedRolloutBuffer, MaskableMaskedDictRolloutBuffer)
+    selection_buffer_classes = (MaskableSelectedRolloutBuffer, MaskableSelectedDictRolloutBuffer)
 
     def __init__(
         self,

@@ -2,7 +2,8 @@
 
 One role per module: :mod:`~sb3_cvar.zoo.hook` (what runs when ``rl_zoo3`` is first imported; the top-level
 ``sb3_cvar_zoo_hook`` hands over to it), :mod:`~sb3_cvar.zoo.registration` (the ``--algo`` names, the default
-hyperparameter files, :func:`register_with_zoo`), :mod:`~sb3_cvar.zoo.evaluation` (evaluation during training by
+hyperparameter files, :func:`register_with_zoo`), :mod:`~sb3_cvar.zoo.rows` (``cap_eta: lin_0.5``, the keys
+of earlier versions), :mod:`~sb3_cvar.zoo.evaluation` (evaluation during training by
 CVaR: the best model is the best CVaR_α), :mod:`~sb3_cvar.zoo.enjoy` (``rl_zoo3.enjoy`` reports CVaR and loads a
 stopped run's latest model), :mod:`~sb3_cvar.zoo.search_spaces` (``-optimize``'s search spaces and samplers) and
 :mod:`~sb3_cvar.zoo.tuning` (``-optimize`` with the CVaR objective). This package re-exports the registration's

@@ -134,6 +134,10 @@ def _patch_experiment_manager(module: ModuleType) -> None:
     from sb3_cvar.zoo.evaluation import patch_create_callbacks
 
     patch_create_callbacks(manager, ZOO_ALGOS)
+    # cap_eta: lin_0.5 and the keys of earlier versions (sb3_cvar.zoo.rows), for this package's algorithms.
+    from sb3_cvar.zoo.rows import patch_preprocess_hyperparams
+
+    patch_preprocess_hyperparams(manager, ZOO_ALGOS.__contains__)
     signature = inspect.signature(original)
 
     @functools.wraps(original)
