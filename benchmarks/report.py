@@ -148,6 +148,10 @@ def write_results_md(
         lines += body
     else:
         lines.append("No block has been run yet (`python -m benchmarks.evaluate run --rows ...`).")
+    figures_md = path.parent / "results" / "paper_figures.md"
+    if figures_md.is_file():  # python -m benchmarks.paper_figures: the paper's panels, drawn from the blocks
+        body = [line for line in figures_md.read_text().splitlines()[1:] if not line.startswith("<!--")]
+        lines += ["", "## The paper's figures from fresh-seed blocks", *body]
     lines += [
         "",
         "## Selection runs: final CVaR per (env, algorithm, minimum cap)",

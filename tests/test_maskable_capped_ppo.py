@@ -64,7 +64,7 @@ def test_same_arguments_logging_and_persistence_as_capped_ppo(tmp_path) -> None:
     loaded = MaskableCappedPPO.load(tmp_path / "masked", env=env, device="cpu")
     assert (loaded.cap, loaded.min_cap, loaded.cvar_alpha) == (model.cap, -60.0, 0.05)
     loaded.learn(128, reset_num_timesteps=False)
-    with pytest.raises(ValueError, match=r"cap_eta must be in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"cap_eta must be a schedule or in \(0, 1\]"):
         MaskableCappedPPO("MlpPolicy", env, cap_eta=0.0)
     assert issubclass(MaskableCappedPPO, CappedPPO.__mro__[1])  # the same Return Capping mixin
 
