@@ -1,9 +1,7 @@
 """Fresh-seed evaluation blocks: every shipped row, frozen, run once on seeds no one chose.
 
-The protocol (``benchmarks/evaluation.md``): screening, studies and arm selection use seeds below 1000 only. A row
-to report is *frozen* (its YAML committed) and run once on a *block*: 10 consecutive seeds starting at a multiple of
-1000 that this row has not used (1000-1009, then 2000-2009 for a revised row, ...). Every run of a block is reported;
-none is dropped, rerun or replaced. The headline numbers come from each row's latest block.
+The protocol is ``benchmarks/evaluation.md``: a row, frozen, runs once on a *block* of 10 seeds no row chose
+(1000-1009, then 2000-2009 for a revised row, ...); every run is reported; the headline is each row's latest block.
 
 Commands::
 
