@@ -248,4 +248,4 @@ def test_discrete_maze_rows_train_with_sb3s_adam_eps(algo: str, tmp_path: Path) 
     model = cls.load(run_dir / "CappedGuardedMazeDiscrete-v0.zip", device="cpu")
     (group,) = model.policy.optimizer.param_groups
     assert group["eps"] == 1e-5 and group["fused"]
-    assert model.cap_eta == 0.2 and model.target_kl is None and model.minibatch_sampling == "permutation"
+    assert model.cap_eta == 0.2 and model.target_kl is None and model.training_options.minibatch_sampling == "permutation"
