@@ -21,7 +21,7 @@ import pandas as pd
 
 from benchmarks.evaluation_table import summarise
 from benchmarks.figures import _plot_band
-from benchmarks.stats import ENV_ALPHA
+from benchmarks.stats import ENV_ALPHA, exact_optimum
 
 __all__ = ["FIGURES", "PaperFigure", "agreement", "figure_table", "main", "markdown", "plot_figure", "write"]
 
@@ -151,6 +151,9 @@ def plot_figure(figure: PaperFigure, table: pd.DataFrame, curves: pd.DataFrame, 
         plt.close(fig)
         return None
     alpha = ENV_ALPHA.get(str(table.iloc[0]["env"]), math.nan)
+    optimum = exact_optimum(str(table.iloc[0]["env"]), alpha) if math.isfinite(alpha) else math.nan
+    if math.isfinite(optimum):
+        ax.axhline(optimum, color="k", linestyle="--", linewidth=1, label=f"exact optimum {optimum:.3g}")
     ax.set_xlabel("env steps")
     ax.set_ylabel(f"CVaR$_{{{alpha:g}}}$ of the update's episodes")
     ax.set_title(f"{figure.title}\n(mean ± 95% CI over the block's seeds)", fontsize=10)
