@@ -86,6 +86,12 @@ ARMS: dict[str, Arm] = _arms(*(
         "routes are learnt", ("cap_eta:0.05",)),
     Arm("lr_3e-4_nomask", "discrete_maze", "learning rate 3e-4 (SB3's PPO default): slower commitment to the first "
         "route found", ("learning_rate:0.0003",)),
+    # Also the fifteenth session's: the row's failed runs on seeds 310-319 end on the guard route (an early commitment).
+    Arm("ent_0.01_nomask", "discrete_maze", "an entropy bonus of 0.01 (the row's 1e-5): keeps the 14-step route "
+        "sampled while the cap is still low", ("ent_coef:0.01",)),
+    Arm("ent_0.01_to_50k_nomask", "discrete_maze", "ent_0.01_nomask for the first half of training, then the row's "
+        "1e-5", ("ent_coef:0.01", "callback:[{'sb3_cvar.callbacks.EntropyCoefficientSchedule': {'schedule': "
+                 "{50000: 1e-05}}}]")),
     Arm("eps_lunar", "lunar_lander", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
         (_adam("1e-5", ortho=True),)),
     Arm("eps_maze_reference", "maze_reference_guard_masked", "Adam eps 1e-5 (as eps_lunar)", (_adam("1e-5"),)),
