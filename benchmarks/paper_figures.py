@@ -116,7 +116,10 @@ def agreement(figure: PaperFigure, table: pd.DataFrame) -> str:
         decreasing = all(a > b for a, b in itertools.pairwise(ordered))
         verdict = "Agrees" if decreasing else "Differs"
         how = "the mean falls as the minimum cap rises" if decreasing else "the mean does not fall as the minimum cap rises"
-        return f"{verdict}: {how} ({listed})."
+        (low_mean, low_half), (high_mean, high_half) = means[min(means)], means[max(means)]
+        apart = math.isfinite(low_half + high_half) and low_mean - low_half > high_mean + high_half
+        strength = f"the lowest and highest caps' 95% intervals {'are apart' if apart else 'overlap'}"
+        return f"{verdict}: {how} ({listed}); {strength}."
     intervals = [(mean - half, mean + half) for mean, half in means.values() if math.isfinite(half)]
     pairs = [(a, b) for i, a in enumerate(intervals) for b in intervals[i + 1 :]]
     overlap = len(intervals) == len(means) and all(a[0] <= b[1] and b[0] <= a[1] for a, b in pairs)

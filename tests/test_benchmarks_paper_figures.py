@@ -38,10 +38,13 @@ def test_lowest_best_agrees_only_when_the_mean_falls_as_the_cap_rises() -> None:
     rows = [row for row, _, _ in DISCRETE.lines]  # caps -90, -40, -4
     falls = _headline(dict(zip(rows, [(-4.0, 0.1), (-10.0, 2.0), (-30.0, 5.0)], strict=True)))
     assert agreement(DISCRETE, figure_table(DISCRETE, falls)) == (
-        "Agrees: the mean falls as the minimum cap rises (-4.00 at -90, -10.00 at -40, -30.00 at -4)."
+        "Agrees: the mean falls as the minimum cap rises (-4.00 at -90, -10.00 at -40, -30.00 at -4); "
+        "the lowest and highest caps' 95% intervals are apart."
     )
     flat = _headline(dict(zip(rows, [(-4.0, 0.1), (-4.0, 0.1), (-30.0, 5.0)], strict=True)))
     assert agreement(DISCRETE, figure_table(DISCRETE, flat)).startswith("Differs: the mean does not fall")
+    close = _headline(dict(zip(rows, [(-4.0, 10.0), (-10.0, 2.0), (-12.0, 5.0)], strict=True)))
+    assert agreement(DISCRETE, figure_table(DISCRETE, close)).endswith("95% intervals overlap.")
 
 
 def test_insensitive_agrees_only_when_every_interval_overlaps() -> None:
