@@ -11,7 +11,7 @@ import pandas as pd
 from benchmarks.evaluation_rows import ROWS
 from benchmarks.stats import t_interval
 
-__all__ = ["headline_markdown", "summarise", "wilson_interval"]
+__all__ = ["format_mean", "headline_markdown", "summarise", "wilson_interval"]
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -70,6 +70,17 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
     return pd.DataFrame(out)
 
 
+def format_mean(mean: float, half: float) -> str:
+    """
+    :param mean: A block's mean (NaN: no finished run).
+    :param half: The half-width of its 95% t-interval (NaN: one run).
+    :return: ``"mean ± half"``, ``"mean"`` or ``""``, to two decimals.
+    """
+    if math.isfinite(half):
+        return f"{mean:.2f} ± {half:.2f}"
+    return f"{mean:.2f}" if math.isfinite(mean) else ""
+
+
 def headline_markdown(table: pd.DataFrame) -> list[str]:
     """
     The headline table as Markdown lines (for ``results/evaluation.md`` and ``RESULTS.md``).
@@ -89,8 +100,7 @@ def headline_markdown(table: pd.DataFrame) -> list[str]:
     ]
     for r in table.itertuples():
         interval = f"{r.wilson_low:.2f}-{r.wilson_high:.2f}" if math.isfinite(r.wilson_low) else ""
-        mean = f"{r.mean:.2f} ± {r.mean_ci95:.2f}" if math.isfinite(r.mean_ci95) else (
-            f"{r.mean:.2f}" if math.isfinite(r.mean) else "")  # fmt: skip
+        mean = format_mean(r.mean, r.mean_ci95)
         exact = (f"{r.exact_final_mean:.2f} / {r.exact_best_model_mean:.2f}"
                  if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
         lines.append(

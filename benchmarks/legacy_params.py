@@ -17,10 +17,14 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import inspect
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from sb3_cvar.common.training import TrainingOptions
+from sb3_cvar.capped_ppo import CappedPPO
+
+# LEGACY_SCHEDULES: the schedule keys before, at the values that meant "no schedule" (re-exported).
+from sb3_cvar.common.training import LEGACY_SCHEDULES, TrainingOptions
 
 __all__ = [
     "CVAR_CALLBACK",
@@ -34,13 +38,6 @@ __all__ = [
 
 #: The fields of :class:`TrainingOptions`, each a flat key before.
 LEGACY_TRAINING_OPTIONS = tuple(field.name for field in dataclasses.fields(TrainingOptions))
-#: The schedule keys before, at the values that meant "no schedule".
-LEGACY_SCHEDULES: dict[str, Any] = {
-    "n_steps_schedule": None,
-    "ent_coef_schedule": None,
-    "ent_coef_cvar_schedule": None,
-    "ent_coef_cvar_start": 0,
-}
 #: The cap-step keys before: ``cap_eta_schedule: 'linear'`` is now ``cap_eta: lin_<eta>`` (and ``cap_eta_down``
 #: likewise); ``cap_eta_down_steps`` was removed.
 LEGACY_CAP_KEYS = ("cap_eta_schedule", "cap_eta_down_steps")
@@ -119,7 +116,7 @@ def _linear_cap_steps(items: list[str], row: Mapping[str, Any]) -> list[str]:
             kept.append(item)
     values = {key: value for key, value in values.items() if value is not None}
     if "cap_eta" not in values:
-        values["cap_eta"] = 0.2  # the constructor's default
+        values["cap_eta"] = inspect.signature(CappedPPO).parameters["cap_eta"].default
     return [*kept, *(f"{key}:'lin_{float(value)!r}'" for key, value in values.items())]
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmarks.evaluation_table import summarise
+from benchmarks.evaluation_table import format_mean, summarise
 from benchmarks.figures import _plot_band
 from benchmarks.stats import ENV_ALPHA, exact_optimum
 
@@ -187,7 +187,7 @@ def markdown(figure: PaperFigure, table: pd.DataFrame, image: Path | None) -> li
             lines.append(f"| {label} | {row} | (no block yet) | | | |")
             continue
         r = next(found.itertuples())
-        mean = f"{r.mean:.2f} ± {r.mean_ci95:.2f}" if math.isfinite(r.mean_ci95) else f"{r.mean:.2f}"
+        mean = format_mean(r.mean, r.mean_ci95)
         lines.append(f"| {label} | {row} | {r.block} ({r.runs_done} done) | {r.successes}/{r.n} ({r.criterion}) | "
                      f"{mean} | {r.per_seed} |")  # fmt: skip
     lines += ["", f"The paper: {figure.paper}.", "", agreement(figure, table), ""]

@@ -147,7 +147,7 @@ class EntropyCoefficientOnCVaR(_EntropyCallback):
     def _on_rollout_end(self) -> None:
         level = self.reached(self.model.rollout_batch_cvar())
         setattr(self.model, LEVEL_ATTRIBUTE, level)
-        pending = {**(self._pending or {})}
+        pending = {}
         if level is not None and self.model.num_timesteps >= self.start:
             self.model.ent_coef = self.levels[level]
             pending["train/ent_coef_cvar_level"] = level

@@ -174,12 +174,13 @@ def generalized_advantages(
 
 #: Attributes of models saved before :class:`TrainingOptions` (one attribute per option), with SB3's values.
 _LEGACY_OPTION_ATTRIBUTES = {field.name: field.default for field in dataclasses.fields(TrainingOptions)}
-#: Attributes of models saved when the schedules were constructor arguments, and what replaced each.
-LEGACY_SCHEDULES = {
-    "n_steps_schedule": "nothing (it was removed: a fixed n_steps)",
-    "ent_coef_schedule": "the callback sb3_cvar.callbacks.EntropyCoefficientSchedule",
-    "ent_coef_cvar_schedule": "the callback sb3_cvar.callbacks.EntropyCoefficientOnCVaR",
-    "ent_coef_cvar_start": "the callback sb3_cvar.callbacks.EntropyCoefficientOnCVaR (its start)",
+#: Attributes of models saved when the schedules were constructor arguments, at their "no schedule" values (what
+#: replaced each: :data:`sb3_cvar.zoo.rows.REMOVED_ROW_KEYS`).
+LEGACY_SCHEDULES: dict[str, Any] = {
+    "n_steps_schedule": None,
+    "ent_coef_schedule": None,
+    "ent_coef_cvar_schedule": None,
+    "ent_coef_cvar_start": 0,
 }
 
 
