@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import subprocess
 import sys
 import time
@@ -39,14 +38,13 @@ import pandas as pd
 if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import paper_figures
-from benchmarks.evaluation_rows import EXACT_ENVS, ROWS, EvalRow
+from benchmarks import evaluation_collect, paper_figures
+from benchmarks.evaluation_collect import exact_cvar as _exact_cvar  # noqa: F401  (tests call it here)
+from benchmarks.evaluation_collect import recorded_keys_of
+from benchmarks.evaluation_rows import BLOCK_SIZE, FIGURE_BLOCK_SIZE, FIGURE_LINE, ROWS, EvalRow
 from benchmarks.evaluation_table import headline_markdown, summarise, wilson_interval
 from benchmarks.legacy_params import translate_row
-from benchmarks.logs import RunLogs
 from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one, yaml_rows
-from benchmarks.stats import ENV_ALPHA
-from benchmarks.summary import analyse_run
 
 __all__ = [
     "BLOCK_SIZE",
@@ -65,24 +63,25 @@ __all__ = [
 BLOCKS_DIR = REPO_ROOT / "benchmarks" / "blocks"
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 MANIFEST = RESULTS_DIR / "blocks.json"
-BLOCK_SIZE = 10
 #: Seeds below this are for selection (screens, studies); blocks start at multiples of it.
 FIRST_BLOCK = 1000
 
 
-def block_seeds(block: int, size: int = BLOCK_SIZE) -> list[int]:
+def block_seeds(block: int, size: int = BLOCK_SIZE, least: int = BLOCK_SIZE) -> list[int]:
     """
     The seeds of a block.
 
     :param block: Its first seed, a multiple of 1000, at least 1000.
-    :param size: Seeds per block (at least 10).
-    :raises ValueError: For a selection seed (below 1000), a block not on a multiple of 1000, or fewer than 10 seeds.
+    :param size: Seeds per block.
+    :param least: The fewest seeds allowed: :data:`BLOCK_SIZE` (10) for a row with a target, ``FIGURE_BLOCK_SIZE``
+        (5) for a line that only a figure draws.
+    :raises ValueError: For a selection seed (below 1000), a block not on a multiple of 1000, or too few seeds.
     """
     if block < FIRST_BLOCK or block % FIRST_BLOCK != 0:
         raise ValueError(f"block must be a multiple of {FIRST_BLOCK} and >= {FIRST_BLOCK} (seeds below it are for "
                          f"selection), got {block!r}")  # fmt: skip
-    if not BLOCK_SIZE <= size < FIRST_BLOCK:
-        raise ValueError(f"size must be in [{BLOCK_SIZE}, {FIRST_BLOCK}), got {size!r}")
+    if not least <= size < FIRST_BLOCK:
+        raise ValueError(f"size must be in [{least}, {FIRST_BLOCK}), got {size!r}")
     return list(range(block, block + size))
 
 
@@ -153,18 +152,12 @@ def recorded_runs(results_dir: Path | None = None) -> tuple[pd.DataFrame, pd.Dat
     return evaluation[evaluation["status"] == "done"].reset_index(drop=True), curves
 
 
-def _recorded_keys(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
-    if recorded.empty:
-        return set()
-    return {(str(r), int(b), int(s)) for r, b, s in zip(recorded["row"], recorded["block"], recorded["seed"], strict=True)}
-
-
 def _git_commit() -> str:
     out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=False)
     return out.stdout.strip() or "unknown"
 
 
-def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: Path | None = None) -> dict:
+def start_block(row: EvalRow, block: int | None, size: int | None = None, path: Path | None = None) -> dict:
     """
     The manifest entry of the row's block: a new one for a new block (written to ``blocks.json`` at once), or the
     existing one to resume, after checking that the row has not changed since it started.
@@ -172,7 +165,7 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
     :param row: The row.
     :param block: Its first seed; ``None``: the row's latest block if the row is unchanged since it started (resumed,
         or nothing to do), else the next unused block (an error while the latest block is unfinished).
-    :param size: Seeds of a new block.
+    :param size: Seeds of a new block (default: the row's ``block_size``).
     :param path: ``blocks.json`` (default: ``results/blocks.json``).
     :raises ValueError: For a selection seed, or a block whose YAML row has changed since it started.
     """
@@ -188,7 +181,7 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
             block = latest["block"]  # the frozen row has its block: resume it (or nothing left to do)
         elif not all(
             is_done(row.run(seed), blocks_dir())
-            or (row.name, latest["block"], seed) in _recorded_keys(recorded_runs(path.parent)[0])
+            or (row.name, latest["block"], seed) in recorded_keys_of(recorded_runs(path.parent)[0])
             for seed in latest["seeds"]
         ):
             raise ValueError(
@@ -198,7 +191,8 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
             )
     if block is None:
         block = next_block(row.name, manifest)
-    seeds = block_seeds(block, size)
+    seeds = block_seeds(block, row.block_size if size is None else size,
+                        FIGURE_BLOCK_SIZE if row.target == FIGURE_LINE else BLOCK_SIZE)  # fmt: skip
     existing = next((entry for entry in mine if entry["block"] == block), None)
     if existing is not None:
         if not same_row(existing, entry_now):
@@ -218,88 +212,33 @@ def start_block(row: EvalRow, block: int | None, size: int = BLOCK_SIZE, path: P
     return entry
 
 
-def _exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float) -> float:
-    """Exact CVaR_α of a saved model's stochastic policy (``sb3_cvar.exact.return_distribution``), NaN if absent."""
-    if row_env not in EXACT_ENVS or not model_path.is_file():
-        return math.nan
-    import sb3_cvar
-    from sb3_cvar.exact import return_distribution
-
-    classes = {"capped_ppo": sb3_cvar.CappedPPO, "maskable_capped_ppo": sb3_cvar.MaskableCappedPPO,
-               "cvar_ppo": sb3_cvar.CVaRPPO, "maskable_cvar_ppo": sb3_cvar.MaskableCVaRPPO}  # fmt: skip
-    if algo not in classes:
-        return math.nan
-    model = classes[algo].load(model_path, device="cpu")
-    kwargs = {key: type_value(value) for key, value in env_kwargs.items()}
-    return float(return_distribution(row_env, model, **kwargs).cvar(alpha))
-
-
-def type_value(value: object) -> object:
-    """An env keyword value as RL Zoo's ``--env-kwargs`` parses it (``"0.88"`` -> 0.88), others unchanged."""
-    if isinstance(value, str):
-        try:
-            return json.loads(value)
-        except json.JSONDecodeError:
-            return value
-    return value
-
-
 def collect(
     manifest: Sequence[dict],
     runs_dir: Path | None = None,
     recorded: tuple[pd.DataFrame, pd.DataFrame] | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """
-    One row per run of every started block (unfinished runs with ``status`` ``"not run"``), and the curves.
+    One row per run of every started block (unfinished runs with ``status`` ``"not run"``), and the curves
+    (:func:`benchmarks.evaluation_collect.collect`).
 
     :param manifest: The started blocks.
     :param runs_dir: Root of the blocks' runs (default: ``benchmarks/blocks``).
-    :param recorded: ``(evaluation, curves)`` of runs finished elsewhere (``recorded_runs()``), used for a run whose
-        folder is not under ``runs_dir``; ``None``: none.
+    :param recorded: ``(evaluation, curves)`` of runs finished elsewhere (``recorded_runs()``); ``None``: none.
     :return: ``(evaluation, curves)``.
     """
-    runs_dir = blocks_dir() if runs_dir is None else runs_dir
-    recorded_rows, recorded_curves = recorded if recorded is not None else (pd.DataFrame(), pd.DataFrame())
-    recorded_keys = _recorded_keys(recorded_rows)
-    rows, curves = [], []
-    for entry in manifest:
-        row = ROWS[entry["row"]]
-        alpha = ENV_ALPHA[row.env]
-        for seed in entry["seeds"]:
-            run = row.run(seed)
-            base = {"row": row.name, "env": row.env, "algo": row.algo, "variant": run.variant, "block": entry["block"],
-                    "seed": seed, "yaml_hash": entry["yaml_hash"], "alpha": alpha}  # fmt: skip
-            folder = run.directory(runs_dir)
-            done = json.loads((folder / "done.json").read_text()) if is_done(run, runs_dir) else None
-            analysed = analyse_run(RunLogs(folder, row.env, row.algo, run.variant, seed, done)) if done else None
-            if analysed is None and (row.name, entry["block"], seed) in recorded_keys:
-                mine = (recorded_rows["row"] == row.name) & (recorded_rows["block"] == entry["block"])
-                rows.append(recorded_rows[mine & (recorded_rows["seed"] == seed)].iloc[0].to_dict())
-                if not recorded_curves.empty:
-                    same = (recorded_curves["row"] == row.name) & (recorded_curves["block"] == entry["block"])
-                    curves.append(recorded_curves[same & (recorded_curves["seed"] == seed)])
-                continue
-            if analysed is None:
-                rows.append({**base, "status": "not run"})
-                continue
-            summary, curve = analysed
-            zoo_dir = RunLogs(folder, row.env, row.algo, run.variant, seed, done).zoo_dir
-            assert zoo_dir is not None
-            kwargs = dict(row.env_kwargs)
-            rows.append({
-                **base, "status": "done", "env_steps": summary["env_steps"],
-                "last10_batch_cvar": summary["last10_batch_cvar"], "final_batch_cvar": summary["final_batch_cvar"],
-                "success": bool(summary["last10_batch_cvar"] >= row.threshold),
-                "exact_cvar_final": _exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
-                "exact_cvar_best_model": _exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha),
-                "optimum": summary["optimum"], "cpu_time_s": done.get("cpu_time_s", math.nan),
-            })  # fmt: skip
-            curves.append(
-                curve.assign(row=row.name, block=entry["block"])[["row", "block", "seed", "update", "env_steps", "batch_cvar"]]
-            )
-    evaluation = pd.DataFrame(rows)
-    curve_frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
-    return evaluation, curve_frame
+    return evaluation_collect.collect(manifest, blocks_dir() if runs_dir is None else runs_dir, recorded)
+
+
+def _block_todo(row: EvalRow, entry: dict) -> list[tuple[EvalRow, Run]]:
+    """The runs of a started block that are neither done here nor recorded as done elsewhere."""
+    runs = [row.run(seed) for seed in entry["seeds"]]
+    print(f"{row.name}: block {entry['block']} (seeds {entry['seeds'][0]}-{entry['seeds'][-1]}, row {entry['yaml_hash']})")
+    recorded = recorded_keys_of(recorded_runs(MANIFEST.parent)[0])
+    here = blocks_dir()
+    elsewhere = [run.seed for run in runs if (row.name, entry["block"], run.seed) in recorded and not is_done(run, here)]
+    if elsewhere:
+        print(f"{row.name}: seeds {elsewhere} are done in results/evaluation.csv (run elsewhere); not run again")
+    return [(row, run) for run in runs if not is_done(run, here) and run.seed not in elsewhere]
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -310,17 +249,16 @@ def _run(args: argparse.Namespace) -> int:
     for name in args.rows:
         row = ROWS[name]
         entry = start_block(row, args.block, args.size)
-        runs = [row.run(seed) for seed in entry["seeds"]]
-        print(f"{name}: block {entry['block']} (seeds {entry['seeds'][0]}-{entry['seeds'][-1]}, row {entry['yaml_hash']})")
-        recorded = _recorded_keys(recorded_runs(MANIFEST.parent)[0])
-        elsewhere = [
-            run.seed for run in runs if (name, entry["block"], run.seed) in recorded and not is_done(run, blocks_dir())
-        ]
-        if elsewhere:
-            print(f"{name}: seeds {elsewhere} are done in results/evaluation.csv (run elsewhere); not run again")
-        todo += [(row, run) for run in runs if not is_done(run, blocks_dir()) and run.seed not in elsewhere]
-    # Seed by seed across rows, so that a stopped session leaves every row part-way rather than one row untouched.
-    todo.sort(key=lambda item: item[1].seed)
+        source = row.start_from
+        if source is not None:  # the runs it starts from: the same block of their own row, run first
+            if args.ray is not None:
+                raise SystemExit(f"{name} starts from {source.name}'s models, which a Ray worker does not have; run it here")
+            todo += [item for item in _block_todo(source, start_block(source, entry["block"], len(entry["seeds"])))
+                     if item not in todo]  # fmt: skip
+        todo += _block_todo(row, entry)
+    # Seed by seed across rows, so that a stopped session leaves every row part-way rather than one row untouched;
+    # a run that starts from another waits for the first wave to end.
+    todo.sort(key=lambda item: (item[1].start_from is not None, item[1].seed))
     print(f"{len(todo)} runs to do with {args.workers} workers", flush=True)
     failures = 0
     rows = {run: row for row, run in todo}
@@ -337,10 +275,17 @@ def _run(args: argparse.Namespace) -> int:
         freqs = {run: row.zoo_eval_freq for row, run in todo}
         run_on_ray([run for _, run in todo], blocks_dir(), args.ray, args.n_timesteps, (), freqs, on_result=report)
         return 1 if failures else 0
-    with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = {pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): run for row, run in todo}
-        for future in as_completed(futures):
-            report(futures[future], future.result())
+    for wave in (False, True):  # first the runs that start from scratch, then those that start from one of them
+        batch = [(row, run) for row, run in todo if (run.start_from is not None) == wave]
+        waiting = [(row, run) for row, run in batch if wave and not is_done(run.start_from, blocks_dir())]
+        for row, run in waiting:
+            print(f"{row.name} seed {run.seed}: not started, the run it starts from is not done here", flush=True)
+        failures += len(waiting)
+        with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
+            futures = {pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): run
+                       for row, run in batch if (row, run) not in waiting}  # fmt: skip
+            for future in as_completed(futures):
+                report(futures[future], future.result())
     return 1 if failures else 0
 
 
@@ -376,7 +321,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument(
         "--block", type=int, default=None, help="first seed of the block (default: the row's frozen block, or its next unused)"
     )
-    run.add_argument("--size", type=int, default=BLOCK_SIZE, help="seeds of a new block")
+    run.add_argument("--size", type=int, default=None, help="seeds of a new block (default: the row's block size)")
     run.add_argument("--workers", type=int, default=2, help="parallel training processes (one per core)")
     run.add_argument("--ray", metavar="ADDRESS", default=None, help="run on a Ray cluster (as benchmarks.run_grid --ray)")
     run.add_argument("-n", "--n-timesteps", type=int, default=None, help=argparse.SUPPRESS)  # smoke tests only

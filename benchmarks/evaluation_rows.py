@@ -7,8 +7,13 @@ from dataclasses import dataclass
 
 from benchmarks.run_grid import Run
 
-__all__ = ["EXACT_ENVS", "ROWS", "ZOO_EVAL_FREQ", "EvalRow"]
+__all__ = ["BLOCK_SIZE", "EXACT_ENVS", "FIGURE_BLOCK_SIZE", "FIGURE_LINE", "ROWS", "ZOO_EVAL_FREQ", "EvalRow"]
 
+#: Seeds of a block of a row with a target (issue 26), and the fewest of a line only a figure draws (issue 28).
+BLOCK_SIZE = 10
+FIGURE_BLOCK_SIZE = 5
+#: The target of a row that only a figure draws.
+FIGURE_LINE = "comparison"
 #: RL Zoo's default ``--eval-freq`` (``rl_zoo3/train.py``), used for rows with an exact solver.
 ZOO_EVAL_FREQ = 25_000
 #: Envs with an exact solver (``sb3_cvar.exact``): their blocks also score the final and best models exactly.
@@ -33,6 +38,13 @@ class EvalRow:
     :param min_mean: Lowest mean of the block's last-10 values for the target (``None``: no mean target).
     :param min_cap: A minimum cap other than the YAML row's (``-params min_cap:X``, the grid's ``min_cap_<X>``
         variant: the paper's minimum-cap figures); ``None``: the row's own.
+    :param n_timesteps: The runs' own budget (RL Zoo's ``-n``); ``None``: the YAML row's ``n_timesteps``.
+    :param start_from: A row whose run of the same seed this row's run starts from (its final model: continued, or
+        mixed in by MIX; :class:`benchmarks.grid_run.Run`); it runs the same block, first.
+    :param x_offset: Env steps to add to the row's curves in the paper's figures (the offset lines: the steps its
+        ``start_from`` run took).
+    :param block_size: Seeds of the row's blocks: :data:`BLOCK_SIZE` for a row with a target, down to
+        :data:`FIGURE_BLOCK_SIZE` for a line that only a figure draws (the paper's seeds where it states them).
     """
 
     name: str
@@ -45,6 +57,15 @@ class EvalRow:
     min_fraction: float = 0.0
     min_mean: float | None = None
     min_cap: float | None = None
+    n_timesteps: int | None = None
+    start_from: EvalRow | None = None
+    x_offset: int = 0
+    block_size: int = BLOCK_SIZE
+
+    def __post_init__(self) -> None:
+        least = BLOCK_SIZE if self.target != FIGURE_LINE else FIGURE_BLOCK_SIZE
+        if self.block_size < least:
+            raise ValueError(f"{self.name}: block_size must be >= {least} for target {self.target!r}, got {self.block_size}")
 
     def run(self, seed: int) -> Run:
         """
@@ -52,7 +73,8 @@ class EvalRow:
 
         :param seed: The seed.
         """
-        return Run(self.env, self.algo, seed, min_cap=self.min_cap, env_kwargs=self.env_kwargs)
+        source = None if self.start_from is None else self.start_from.run(seed)
+        return Run(self.env, self.algo, seed, self.min_cap, self.env_kwargs, self.n_timesteps, source)
 
     @property
     def zoo_eval_freq(self) -> int:
@@ -64,35 +86,73 @@ def _rows(*rows: EvalRow) -> dict[str, EvalRow]:
     return {row.name: row for row in rows}
 
 
+def _lines(main: EvalRow, size: int, *lines: tuple[str, str] | float) -> tuple[EvalRow, ...]:
+    """
+    A figure's other lines beside a main row: ``(suffix, algo)`` for a baseline on the main row's env and variant,
+    a number for Return Capping at another minimum cap (``<main>_min_cap_<X>``); same criterion, ``size`` seeds.
+    """
+    made = []
+    for line in lines:
+        if isinstance(line, float):
+            algo, min_cap, suffix = main.algo, line, f"min_cap_{line:g}"
+        else:
+            algo, min_cap, suffix = line[1], None, line[0]
+        made.append(EvalRow(f"{main.name}_{suffix}", main.env, algo, main.threshold, main.criterion, FIGURE_LINE,
+                            main.env_kwargs, min_cap=min_cap, block_size=size))  # fmt: skip
+    return tuple(made)
+
+
 _WITHIN_4 = "within 10% of -4"
-#: The rows of the evaluation table (issue 26's targets), Return Capping first, then the baselines its figures use.
+_LANDER = (("fixed_reset_seed", "4"),)
+_BETTING = EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75", "mean >= 3.75", min_mean=3.75)
+_VEHICLE = EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
+                   min_fraction=0.9)  # fmt: skip
+_MAZE = EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
+                ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9)  # fmt: skip
+_DISCRETE = EvalRow("discrete_maze_masked", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
+                    ">= 9/10", min_fraction=0.9)  # fmt: skip
+_LUNAR = EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", ">= 9/10, mean >= 240", _LANDER,
+                 0.9, 240.0)  # fmt: skip
+#: The risk-neutral policy of the paper's Lunar Lander lines: PPO for the 4e5 steps the paper says it needed
+#: (Section 6); Return Capping (offset) continues it, MIX mixes it in.
+_LANDER_PPO_400K = EvalRow("lunar_lander_ppo_400k", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
+                           n_timesteps=400_000, block_size=FIGURE_BLOCK_SIZE)  # fmt: skip
+#: The paper's seeds where it states them: 8 on the autonomous vehicle, 6 on the continuous maze (appendix).
+_PAPER_SEEDS = {"CappedAutonomousVehicle-v0": 8, "CappedGuardedMaze-v0": 6}
+_BASELINES = (("cvar_ppo", "cvar_ppo"), ("cvar_pg", "cvar_pg"), ("ppo", "ppo"))
+_MASKED_BASELINES = (("cvar_ppo", "maskable_cvar_ppo"), ("cvar_pg", "maskable_cvar_pg"), ("ppo", "ppo_mask"))
+
+#: The rows of the evaluation table: Return Capping's (issue 26's targets) first, then the lines the paper's figures
+#: draw beside them (issue 28): baselines and the paper's other minimum caps.
 ROWS: dict[str, EvalRow] = _rows(
-    EvalRow("discrete_maze_masked", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4, ">= 9/10",
-            min_fraction=0.9),
+    _DISCRETE,
     EvalRow("discrete_maze", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10", min_fraction=0.8),
-    EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
-            min_fraction=0.9),
+    _VEHICLE,
     EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
             "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
-    EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
-            ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9),
+    _MAZE,
     EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17", "every seed >= 17, mean >= 20.5",
             (("win_prob", "0.88"),), 1.0, 20.5),
-    EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75", "mean >= 3.75", min_mean=3.75),
-    EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", ">= 9/10, mean >= 240",
-            (("fixed_reset_seed", "4"),), 0.9, 240.0),
+    _BETTING,
+    _LUNAR,
     EvalRow("maze_paper_guard_masked_cvar_ppo", "CappedGuardedMaze-v0", "maskable_cvar_ppo", -20.0,
-            "guard-avoiding (>= -20)", "comparison"),
-    EvalRow("lunar_lander_cvar_ppo", "CappedLunarLander-v0", "cvar_ppo", 200.0, ">= 200", "comparison",
-            (("fixed_reset_seed", "4"),)),
-    EvalRow("lunar_lander_ppo", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", "comparison", (("fixed_reset_seed", "4"),)),
-    # The paper's minimum-cap figures (issue 28): each row's other two caps (the row's own is its main row above).
-    EvalRow("discrete_maze_masked_min_cap_-4", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
-            "comparison", min_cap=-4.0),
-    EvalRow("discrete_maze_masked_min_cap_-40", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
-            "comparison", min_cap=-40.0),
-    EvalRow("vehicle_masked_min_cap_27", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0",
-            "comparison", min_cap=27.0),
-    EvalRow("vehicle_masked_min_cap_6", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0",
-            "comparison", min_cap=6.0),
+            "guard-avoiding (>= -20)", FIGURE_LINE),
+    EvalRow("lunar_lander_cvar_ppo", "CappedLunarLander-v0", "cvar_ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER),
+    EvalRow("lunar_lander_ppo", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER),
+    # The paper's minimum-cap figures: each row's other two caps (the row's own is its main row above).
+    *_lines(_DISCRETE, BLOCK_SIZE, -4.0, -40.0),
+    *_lines(_VEHICLE, BLOCK_SIZE, 27.0, 6.0),
+    *_lines(_BETTING, FIGURE_BLOCK_SIZE, 16.0, -16.0),
+    *_lines(_MAZE, _PAPER_SEEDS[_MAZE.env], -3.7, -54.0),
+    *_lines(_LUNAR, FIGURE_BLOCK_SIZE, 270.0, -128.0),
+    # The paper's baseline figures (the continuous maze's CVaR-PPO and Lunar Lander's CVaR-PPO and PPO are above).
+    *_lines(_BETTING, FIGURE_BLOCK_SIZE, *_BASELINES),
+    *_lines(_VEHICLE, _PAPER_SEEDS[_VEHICLE.env], *_MASKED_BASELINES),
+    *_lines(_MAZE, _PAPER_SEEDS[_MAZE.env], *_MASKED_BASELINES[1:]),
+    *_lines(_DISCRETE, FIGURE_BLOCK_SIZE, *_MASKED_BASELINES),
+    _LANDER_PPO_400K,
+    EvalRow("lunar_lander_offset", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
+            n_timesteps=1_100_000, start_from=_LANDER_PPO_400K, x_offset=400_000, block_size=FIGURE_BLOCK_SIZE),
+    EvalRow("lunar_lander_mix", "CappedLunarLander-v0", "mix_cvar_pg", 200.0, ">= 200", FIGURE_LINE, _LANDER,
+            start_from=_LANDER_PPO_400K, block_size=FIGURE_BLOCK_SIZE),
 )  # fmt: skip

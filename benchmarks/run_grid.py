@@ -35,19 +35,14 @@ import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from benchmarks.execute import DONE_MARKER, execute
-from benchmarks.legacy_params import current_params
+from benchmarks.grid_run import HYPERPARAMS_DIR, REPO_ROOT, Run, yaml_rows
 
-__all__ = ["MIN_CAPS", "Run", "build_grid", "main", "run_one"]
+__all__ = ["MIN_CAPS", "REPO_ROOT", "Run", "build_grid", "is_done", "main", "run_one", "yaml_rows"]
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_RUNS_DIR = REPO_ROOT / "benchmarks" / "runs"
-HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
 
 #: The paper's three minimum caps per env (raw return units): C^M = VaR_α(π*), CVaR_α(expected-value policy),
 #: and the conservative / random policy's CVaR (hyperparameters.md, Return Capping table).
@@ -64,90 +59,6 @@ CAPPED_ALGOS = ("capped_ppo", "maskable_capped_ppo")
 
 DEFAULT_ENVS = ("CappedBetting-v0",)
 DEFAULT_ALGOS = ("capped_ppo", "cvar_ppo", "ppo")
-
-
-@dataclass(frozen=True)
-class Run:
-    """
-    One training run of the grid.
-
-    :param env: Gymnasium env id.
-    :param algo: RL Zoo algorithm name.
-    :param seed: Random seed.
-    :param min_cap: Minimum cap passed as ``-params min_cap:X``; ``None`` keeps the YAML's (the ``default`` variant).
-    :param env_kwargs: Env keyword arguments passed as RL Zoo's ``--env-kwargs key:value`` (values as typed there,
-        e.g. ``(("win_prob", "0.88"),)``); empty for the paper's env.
-    """
-
-    env: str
-    algo: str
-    seed: int
-    min_cap: float | None = None
-    env_kwargs: tuple[tuple[str, str], ...] = ()
-
-    @property
-    def variant(self) -> str:
-        """
-        Directory name of the variant: ``default``, or its parts joined by ``_``: ``min_cap_<X>`` and
-        ``<key>_<value>`` per env keyword argument (e.g. ``win_prob_0.88``, ``min_cap_16_win_prob_0.88``).
-        """
-        parts = [] if self.min_cap is None else [f"min_cap_{self.min_cap:g}"]
-        parts += [f"{key}_{value}" for key, value in self.env_kwargs]
-        return "_".join(parts) or "default"
-
-    def record(self) -> dict:
-        """The fields that name the run in its ``done.json`` / ``failed.json``."""
-        return {"env": self.env, "algo": self.algo, "seed": self.seed, "variant": self.variant, "min_cap": self.min_cap}
-
-    def directory(self, runs_dir: Path) -> Path:
-        """
-        The run's own folder (RL Zoo's ``-f``): ``runs_dir/env/algo/variant/seed_S``.
-
-        :param runs_dir: Root of all runs.
-        """
-        return runs_dir / self.env / self.algo / self.variant / f"seed_{self.seed}"
-
-    def command(
-        self, runs_dir: Path, n_timesteps: int | None = None, extra_params: Sequence[str] = (), eval_freq: int = -1
-    ) -> list[str]:
-        """
-        The RL Zoo command line of the run.
-
-        :param runs_dir: Root of all runs.
-        :param n_timesteps: Override of the YAML's ``n_timesteps`` (``-n``), e.g. for smoke tests.
-        :param extra_params: Further ``-params key:value`` items (in either vocabulary: see
-            :func:`benchmarks.legacy_params.current_params`).
-        :param eval_freq: RL Zoo's ``--eval-freq`` (``-1``: no evaluation during training, the grid's default).
-        """
-        cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", self.algo, "--env", self.env, "--seed", str(self.seed)]
-        folder = self.directory(runs_dir)
-        if folder.is_relative_to(REPO_ROOT):  # runs start in the repository root: keep command.txt portable
-            folder = folder.relative_to(REPO_ROOT)
-        cmd += ["-f", str(folder), "--eval-freq", str(eval_freq), "--vec-env", "dummy", "--num-threads", "1"]
-        if n_timesteps is not None:
-            cmd += ["-n", str(n_timesteps)]
-        if self.env_kwargs:
-            cmd += ["--env-kwargs", *(f"{key}:{value}" for key, value in self.env_kwargs)]
-        params = ([f"min_cap:{self.min_cap!r}"] if self.min_cap is not None else []) + list(extra_params)
-        # Items written in the package's earlier vocabulary (the study's record) in today's: benchmarks.legacy_params.
-        params = current_params(params, yaml_rows(self.algo).get(self.env))
-        if params:
-            cmd += ["-params", *params]
-        return cmd
-
-
-def yaml_rows(algo: str, hyperparams_dir: Path = HYPERPARAMS_DIR) -> dict:
-    """
-    The rows of this package's ``hyperparams/{algo}.yml`` (empty if the file does not exist yet).
-
-    :param algo: RL Zoo algorithm name.
-    :param hyperparams_dir: Folder of the YAML files.
-    """
-    path = hyperparams_dir / f"{algo}.yml"
-    if not path.is_file():
-        return {}
-    with path.open() as file:
-        return yaml.safe_load(file) or {}
 
 
 def build_grid(

@@ -1,0 +1,117 @@
+"""Reading the blocks' runs into the evaluation table: one row per run (``results/evaluation.csv``) and its curve.
+
+``benchmarks.evaluate collect`` calls :func:`collect`; a run whose folder is not on this machine keeps the row the
+committed ``evaluation.csv`` holds for it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from benchmarks.evaluation_rows import EXACT_ENVS, ROWS
+from benchmarks.logs import RunLogs
+from benchmarks.run_grid import is_done
+from benchmarks.stats import ENV_ALPHA
+from benchmarks.summary import analyse_run
+
+__all__ = ["collect", "exact_cvar", "recorded_keys_of", "type_value"]
+
+
+def recorded_keys_of(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
+    """``(row, block, seed)`` of every run in a recorded ``evaluation.csv`` table."""
+    if recorded.empty:
+        return set()
+    return {(str(r), int(b), int(s)) for r, b, s in zip(recorded["row"], recorded["block"], recorded["seed"], strict=True)}
+
+
+
+def exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float) -> float:
+    """Exact CVaR_α of a saved model's stochastic policy (``sb3_cvar.exact.return_distribution``), NaN if absent."""
+    if row_env not in EXACT_ENVS or not model_path.is_file():
+        return math.nan
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3 import PPO
+
+    import sb3_cvar
+    from sb3_cvar.exact import return_distribution
+
+    classes = {"capped_ppo": sb3_cvar.CappedPPO, "maskable_capped_ppo": sb3_cvar.MaskableCappedPPO,
+               "cvar_ppo": sb3_cvar.CVaRPPO, "maskable_cvar_ppo": sb3_cvar.MaskableCVaRPPO, "cvar_pg": sb3_cvar.CVaRPG,
+               "maskable_cvar_pg": sb3_cvar.MaskableCVaRPG, "ppo": PPO, "ppo_mask": MaskablePPO}  # fmt: skip
+    if algo not in classes:
+        return math.nan
+    model = classes[algo].load(model_path, device="cpu")
+    kwargs = {key: type_value(value) for key, value in env_kwargs.items()}
+    return float(return_distribution(row_env, model, **kwargs).cvar(alpha))
+
+
+def type_value(value: object) -> object:
+    """An env keyword value as RL Zoo's ``--env-kwargs`` parses it (``"0.88"`` -> 0.88), others unchanged."""
+    if isinstance(value, str):
+        try:
+            return json.loads(value)
+        except json.JSONDecodeError:
+            return value
+    return value
+
+
+def collect(
+    manifest: Sequence[dict],
+    runs_dir: Path,
+    recorded: tuple[pd.DataFrame, pd.DataFrame] | None = None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    One row per run of every started block (unfinished runs with ``status`` ``"not run"``), and the curves.
+
+    :param manifest: The started blocks.
+    :param runs_dir: Root of the blocks' runs.
+    :param recorded: ``(evaluation, curves)`` of runs finished elsewhere (``recorded_runs()``), used for a run whose
+        folder is not under ``runs_dir``; ``None``: none.
+    :return: ``(evaluation, curves)``.
+    """
+    recorded_rows, recorded_curves = recorded if recorded is not None else (pd.DataFrame(), pd.DataFrame())
+    recorded_keys = recorded_keys_of(recorded_rows)
+    rows, curves = [], []
+    for entry in manifest:
+        row = ROWS[entry["row"]]
+        alpha = ENV_ALPHA[row.env]
+        for seed in entry["seeds"]:
+            run = row.run(seed)
+            base = {"row": row.name, "env": row.env, "algo": row.algo, "variant": run.variant, "block": entry["block"],
+                    "seed": seed, "yaml_hash": entry["yaml_hash"], "alpha": alpha}  # fmt: skip
+            folder = run.directory(runs_dir)
+            done = json.loads((folder / "done.json").read_text()) if is_done(run, runs_dir) else None
+            analysed = analyse_run(RunLogs(folder, row.env, row.algo, run.variant, seed, done)) if done else None
+            if analysed is None and (row.name, entry["block"], seed) in recorded_keys:
+                mine = (recorded_rows["row"] == row.name) & (recorded_rows["block"] == entry["block"])
+                rows.append(recorded_rows[mine & (recorded_rows["seed"] == seed)].iloc[0].to_dict())
+                if not recorded_curves.empty:
+                    same = (recorded_curves["row"] == row.name) & (recorded_curves["block"] == entry["block"])
+                    curves.append(recorded_curves[same & (recorded_curves["seed"] == seed)])
+                continue
+            if analysed is None:
+                rows.append({**base, "status": "not run"})
+                continue
+            summary, curve = analysed
+            zoo_dir = RunLogs(folder, row.env, row.algo, run.variant, seed, done).zoo_dir
+            assert zoo_dir is not None
+            kwargs = dict(row.env_kwargs)
+            rows.append({
+                **base, "status": "done", "env_steps": summary["env_steps"],
+                "last10_batch_cvar": summary["last10_batch_cvar"], "final_batch_cvar": summary["final_batch_cvar"],
+                "success": bool(summary["last10_batch_cvar"] >= row.threshold),
+                "exact_cvar_final": exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
+                "exact_cvar_best_model": exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha),
+                "optimum": summary["optimum"], "cpu_time_s": done.get("cpu_time_s", math.nan),
+            })  # fmt: skip
+            curves.append(
+                curve.assign(row=row.name, block=entry["block"])[["row", "block", "seed", "update", "env_steps", "batch_cvar"]]
+            )
+    evaluation = pd.DataFrame(rows)
+    curve_frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
+    return evaluation, curve_frame

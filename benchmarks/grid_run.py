@@ -1,0 +1,150 @@
+"""One training run of the grid (:class:`Run`): which RL Zoo command it is, and where it writes.
+
+``benchmarks.run_grid`` runs them (locally, resumably, one process per core), ``benchmarks.ray_runner`` on a Ray
+cluster, ``benchmarks.evaluate`` for the fresh-seed blocks. A run may start from another run's final model (the
+paper's Lunar Lander lines that need the risk-neutral policy: Return Capping (offset) continues training it, MIX
+mixes it in); that run must be done first, on this machine.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from benchmarks.legacy_params import current_params
+
+__all__ = ["HYPERPARAMS_DIR", "MIXING_ALGOS", "REPO_ROOT", "Run", "yaml_rows"]
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
+#: Algorithms that take another run's model as the frozen policy they mix in (``-params risk_neutral_model:``),
+#: not as the policy to continue training (RL Zoo's ``-i``).
+MIXING_ALGOS = ("mix_cvar_pg",)
+
+
+@dataclass(frozen=True)
+class Run:
+    """
+    One training run of the grid.
+
+    :param env: Gymnasium env id.
+    :param algo: RL Zoo algorithm name.
+    :param seed: Random seed.
+    :param min_cap: Minimum cap passed as ``-params min_cap:X``; ``None`` keeps the YAML's (the ``default`` variant).
+    :param env_kwargs: Env keyword arguments passed as RL Zoo's ``--env-kwargs key:value`` (values as typed there,
+        e.g. ``(("win_prob", "0.88"),)``); empty for the paper's env.
+    :param n_timesteps: The run's own budget (RL Zoo's ``-n``); ``None`` keeps the YAML's ``n_timesteps``.
+    :param start_from: A run whose final model this one starts from: for most algorithms the policy it continues to
+        train (RL Zoo's ``-i``), for :data:`MIXING_ALGOS` the frozen policy it mixes in. It must be done first.
+    """
+
+    env: str
+    algo: str
+    seed: int
+    min_cap: float | None = None
+    env_kwargs: tuple[tuple[str, str], ...] = ()
+    n_timesteps: int | None = None
+    start_from: Run | None = None
+
+    @property
+    def variant(self) -> str:
+        """
+        Directory name of the variant: ``default``, or its parts joined by ``_``: ``offset_<algo>_<steps>`` (or
+        ``mixing_<algo>_<steps>``) for a run started from another, ``steps_<N>`` for its own budget, ``min_cap_<X>``,
+        and ``<key>_<value>`` per env keyword argument (e.g. ``win_prob_0.88``, ``min_cap_16_win_prob_0.88``).
+        """
+        parts = []
+        if self.start_from is not None:
+            source = self.start_from
+            how = "mixing" if self.algo in MIXING_ALGOS else "offset"
+            parts.append(f"{how}_{source.algo}_{source.n_timesteps if source.n_timesteps is not None else 'full'}")
+        if self.n_timesteps is not None:
+            parts.append(f"steps_{self.n_timesteps}")
+        if self.min_cap is not None:
+            parts.append(f"min_cap_{self.min_cap:g}")
+        parts += [f"{key}_{value}" for key, value in self.env_kwargs]
+        return "_".join(parts) or "default"
+
+    def record(self) -> dict:
+        """The fields that name the run in its ``done.json`` / ``failed.json``."""
+        return {"env": self.env, "algo": self.algo, "seed": self.seed, "variant": self.variant, "min_cap": self.min_cap}
+
+    def directory(self, runs_dir: Path) -> Path:
+        """
+        The run's own folder (RL Zoo's ``-f``): ``runs_dir/env/algo/variant/seed_S``.
+
+        :param runs_dir: Root of all runs.
+        """
+        return runs_dir / self.env / self.algo / self.variant / f"seed_{self.seed}"
+
+    def final_model(self, runs_dir: Path) -> Path:
+        """
+        The run's final model, as RL Zoo saves it (``{folder}/{algo}/{env}_{N}/{env}.zip``, the newest ``N``).
+
+        :param runs_dir: Root of all runs.
+        :raises FileNotFoundError: If the run has not saved it (not run yet, or on another machine).
+        """
+        found = sorted((self.directory(runs_dir) / self.algo).glob(f"{self.env}_*/{self.env}.zip"))
+        if not found:
+            raise FileNotFoundError(
+                f"{self.directory(runs_dir)} holds no final model ({self.algo}/{self.env}_N/{self.env}.zip): the run "
+                "must finish on this machine before a run that starts from it"
+            )
+        return found[-1]
+
+    def command(
+        self, runs_dir: Path, n_timesteps: int | None = None, extra_params: Sequence[str] = (), eval_freq: int = -1
+    ) -> list[str]:
+        """
+        The RL Zoo command line of the run.
+
+        :param runs_dir: Root of all runs.
+        :param n_timesteps: Override of the run's budget (``-n``), e.g. for smoke tests.
+        :param extra_params: Further ``-params key:value`` items (in either vocabulary: see
+            :func:`benchmarks.legacy_params.current_params`).
+        :param eval_freq: RL Zoo's ``--eval-freq`` (``-1``: no evaluation during training, the grid's default).
+        """
+        cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", self.algo, "--env", self.env, "--seed", str(self.seed)]
+        cmd += ["-f", _portable(self.directory(runs_dir)), "--eval-freq", str(eval_freq), "--vec-env", "dummy"]
+        cmd += ["--num-threads", "1"]
+        budget = n_timesteps if n_timesteps is not None else self.n_timesteps
+        if budget is not None:
+            cmd += ["-n", str(budget)]
+        params = ([f"min_cap:{self.min_cap!r}"] if self.min_cap is not None else []) + list(extra_params)
+        if self.start_from is not None:
+            model = _portable(self.start_from.final_model(runs_dir))
+            if self.algo in MIXING_ALGOS:
+                params.append(f"risk_neutral_model:{model!r}")
+            else:
+                cmd += ["-i", model]
+        if self.env_kwargs:
+            cmd += ["--env-kwargs", *(f"{key}:{value}" for key, value in self.env_kwargs)]
+        # Items written in the package's earlier vocabulary (the study's record) in today's: benchmarks.legacy_params.
+        params = current_params(params, yaml_rows(self.algo).get(self.env))
+        if params:
+            cmd += ["-params", *params]
+        return cmd
+
+
+def _portable(path: Path) -> str:
+    """A path relative to the repository root where it lies inside it (runs start there: ``command.txt`` stays
+    portable)."""
+    return str(path.relative_to(REPO_ROOT) if path.is_relative_to(REPO_ROOT) else path)
+
+
+def yaml_rows(algo: str, hyperparams_dir: Path = HYPERPARAMS_DIR) -> dict:
+    """
+    The rows of this package's ``hyperparams/{algo}.yml`` (empty if the file does not exist yet).
+
+    :param algo: RL Zoo algorithm name.
+    :param hyperparams_dir: Folder of the YAML files.
+    """
+    path = hyperparams_dir / f"{algo}.yml"
+    if not path.is_file():
+        return {}
+    with path.open() as file:
+        return yaml.safe_load(file) or {}
