@@ -95,10 +95,15 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("eps_lunar", "lunar_lander", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
         (_adam("1e-5", ortho=True),)),
     Arm("eps_maze_reference", "maze_reference_guard_masked", "Adam eps 1e-5 (as eps_lunar)", (_adam("1e-5"),)),
-    # The sixteenth session's (issue 28): the reference code's CVaR-PPO draws frames_per_batch / sub_batch_size = 200
-    # minibatches per epoch from the selected ~20% of frames (5 passes); SB3's one epoch makes one pass (~40).
-    Arm("epochs_5_lunar_cvar_ppo", "lunar_lander_cvar_ppo", "5 epochs: the reference code's 200 minibatches per "
-        "update from the selected transitions", ("n_epochs:5",)),
+    # The sixteenth session's (issue 28), CVaR-PPO on Lunar Lander. epochs_5's premise was wrong (the reference code
+    # collects frames_per_batch / alpha frames and makes one pass over the selected ones, as SB3's one epoch): stopped
+    # after one seed.
+    Arm("epochs_5_lunar_cvar_ppo", "lunar_lander_cvar_ppo", "5 epochs (5 passes over the selected transitions)",
+        ("n_epochs:5",)),
+    Arm("reference_training_lunar_cvar_ppo", "lunar_lander_cvar_ppo", "the reference code's PPO update: rewards / 256, "
+        "advantages standardised over the whole rollout before the selection, Huber value loss with weight 1",
+        ("reward_scale:0.00390625", "advantage_normalization:'rollout'", "recompute_advantages:True",
+         "value_loss:'huber'", "vf_coef:1.0")),
 ))  # fmt: skip
 
 
