@@ -122,10 +122,12 @@ def test_first_best_and_the_cap_claims_read_the_means() -> None:
     assert agreement(betting, figure_table(betting, beaten)).startswith("Differs: Return Capping (C^M = 0)'s mean is not")
     caps = _figure("paper_betting_min_caps")  # caps 0, -16, 16: the paper finds 16 best
     rows = [line.row for line in caps.lines]
-    assert agreement(caps, figure_table(caps, _headline(dict(zip(rows, [(4.5, 0.5), (3.0, 0.5), (5.5, 0.4)], strict=True))))
-                     ).startswith("Agrees: the highest cap's mean is the highest (3.00 at -16, 4.50 at 0, 5.50 at 16)")  # fmt: skip
-    assert agreement(caps, figure_table(caps, _headline(dict(zip(rows, [(4.5, 0.5), (3.0, 0.5), (4.0, 0.4)], strict=True))))
-                     ).startswith("Differs: the highest cap's mean is not the highest")  # fmt: skip
+    highest = _headline(dict(zip(rows, [(4.5, 0.5), (3.0, 0.5), (5.5, 0.4)], strict=True)))
+    assert agreement(caps, figure_table(caps, highest)).startswith(
+        "Agrees: the highest cap's mean is the highest (3.00 at -16, 4.50 at 0, 5.50 at 16)"
+    )
+    middle = _headline(dict(zip(rows, [(4.5, 0.5), (3.0, 0.5), (4.0, 0.4)], strict=True)))
+    assert agreement(caps, figure_table(caps, middle)).startswith("Differs: the highest cap's mean is not the highest")
     lander = _figure("paper_lunar_lander_min_caps")  # -128, 200, 270: the paper finds -128 worst
     rows = [line.row for line in lander.lines]
     worst = _headline(dict(zip(rows, [(50.0, 80.0), (232.0, 20.0), (240.0, 10.0)], strict=True)))

@@ -174,3 +174,75 @@ def test_the_buffers_names_before_issue_27_still_load() -> None:
 
     assert buffers.MaskedRolloutBuffer is buffers.SelectedRolloutBuffer
     assert buffers.MaskableMaskedDictRolloutBuffer is buffers.MaskableSelectedDictRolloutBuffer
+
+
+def brute_force_frame_mask(n_steps: int, rollout: int, alpha: float) -> np.ndarray:
+    """The reference code's frame selection on rollout ``rollout``, from the scripts alone: every eligible
+    transition (of an episode that finished in this rollout) gets its episode's return, a stable sort of the
+    transitions by (return, env, step) keeps the first ``max(1, int(alpha * N))``."""
+    start, stop = rollout * n_steps, (rollout + 1) * n_steps
+    frames = []  # (return, env, global step)
+    for env_index, script in enumerate(SCRIPTS):
+        stream = reward_stream(script, stop + 50)
+        by_episode: dict[int, list[int]] = {}
+        totals: dict[int, float] = {}
+        for step, (episode, _, reward) in enumerate(stream):
+            by_episode.setdefault(episode, []).append(step)
+            totals[episode] = totals.get(episode, 0.0) + reward
+        for episode, steps in by_episode.items():
+            if start <= steps[-1] < stop:
+                frames += [(totals[episode], env_index, step) for step in steps if step >= start]
+    frames.sort()
+    mask = np.zeros((n_steps, len(SCRIPTS)), dtype=bool)
+    for _, env_index, step in frames[: max(1, int(alpha * len(frames)))]:
+        mask[step - start, env_index] = True
+    return mask
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("alpha", [0.2, 0.5, 1.0])
+def test_frame_selection_keeps_the_worst_alpha_transitions(algo: type[CVaRPPO], alpha: float) -> None:
+    n_steps = 6
+    model = make_model(algo, cvar_alpha=alpha, selection="frames", n_steps=n_steps, batch_size=4)
+    masks = []
+    original_train = model.train
+
+    def train_and_record() -> None:
+        masks.append(model.rollout_buffer.sample_mask.copy())
+        original_train()
+
+    model.train = train_and_record  # type: ignore[method-assign]
+    model.learn(5 * n_steps * len(SCRIPTS))
+    for rollout, mask in enumerate(masks):
+        np.testing.assert_array_equal(mask, brute_force_frame_mask(n_steps, rollout, alpha), err_msg=f"rollout {rollout}")
+    # it is not the episode selection: at 0.5 some rollout cuts an episode, or takes another number of transitions
+    if alpha == 0.5:
+        assert any(not np.array_equal(brute_force_mask(n_steps, r, alpha), m) for r, m in enumerate(masks))
+
+
+def test_frame_selection_cuts_the_last_episode_at_alpha_of_the_frames() -> None:
+    from sb3_cvar.common.episodes import EpisodeReturns, FinishedEpisode
+    from sb3_cvar.cvar_ppo.cvar_ppo import worst_frame_mask
+
+    episodes = EpisodeReturns(2)
+    # env 0: return -5 over steps 0-3, then 2.0 over 4-9; env 1: -1 over 0-9 (10 frames); 20 eligible frames
+    episodes.finished = [FinishedEpisode(0, 0, 3, -5.0, True), FinishedEpisode(0, 4, 9, 2.0, True),
+                         FinishedEpisode(1, 0, 9, -1.0, True)]  # fmt: skip
+    mask = worst_frame_mask(episodes, 10, 0.3)  # 6 frames: all 4 of the -5 episode, the first 2 of the -1 one
+    assert mask.sum() == 6 and mask[:4, 0].all() and not mask[4:, 0].any()
+    assert mask[:2, 1].all() and not mask[2:, 1].any()
+    assert worst_frame_mask(episodes, 10, 0.01).sum() == 1  # at least one transition
+    assert worst_frame_mask(EpisodeReturns(2), 10, 0.2).sum() == 0  # nothing finished: nothing selected
+
+
+@pytest.mark.parametrize("bad", ["episode", "all", 1, None])
+def test_bad_selection_is_a_clear_error(bad: object) -> None:
+    with pytest.raises(ValueError, match=r"selection must be one of \('episodes', 'frames'\)"):
+        make_model(CVaRPPO, selection=bad)
+
+
+def test_the_selection_is_saved_with_the_model(tmp_path) -> None:
+    model = make_model(CVaRPPO, selection="frames", n_steps=6, batch_size=6)
+    model.save(tmp_path / "frames")
+    assert CVaRPPO.load(tmp_path / "frames", device="cpu").selection == "frames"
+    assert make_model(CVaRPPO).selection == "episodes"

@@ -25,7 +25,10 @@ from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
 from sb3_cvar.common.validation import check_raw_rewards
 
-__all__ = ["CVaRPPO", "CVaRPPOMixin", "worst_episode_mask"]
+__all__ = ["SELECTIONS", "CVaRPPO", "CVaRPPOMixin", "worst_episode_mask", "worst_frame_mask"]
+
+#: What CVaR-PPO's α counts: whole episodes (the paper's text) or transitions (the paper's reference code).
+SELECTIONS = ("episodes", "frames")
 
 
 def worst_episode_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> np.ndarray:
@@ -44,6 +47,34 @@ def worst_episode_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> 
     mask = np.zeros((n_steps, episodes.n_envs), dtype=bool)
     for episode in worst_alpha_episodes(episodes.finished, alpha)[0]:
         mask[episode.start : episode.end + 1, episode.env_index] = True
+    return mask
+
+
+def worst_frame_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> np.ndarray:
+    """
+    The worst-α transitions of a rollout, ranked by their episode's return (the paper's reference code's selection).
+
+    Of the ``N`` transitions that belong to episodes which finished in the rollout (an earlier rollout's part of one is
+    not in this buffer; episodes still running are left out), the ``max(1, ⌊α·N⌋)`` whose episode has the lowest
+    uncapped return are selected. Episodes are taken whole in order of return (ties: env copy, then start), and the
+    last one taken is cut after its first transitions in the buffer, as a sort of frames cuts the episode at the
+    boundary.
+
+    :param episodes: The rollout's finished episodes.
+    :param n_steps: Rollout length (buffer size) per env copy.
+    :param alpha: CVaR level.
+    :return: Boolean mask of shape ``(n_steps, n_envs)``, indexed like the rollout buffer's ``rewards``.
+    """
+    mask = np.zeros((n_steps, episodes.n_envs), dtype=bool)
+    ranked = sorted(episodes.finished, key=lambda episode: (episode.episode_return, episode.env_index, episode.start))
+    n_frames = sum(episode.end - episode.start + 1 for episode in ranked)
+    wanted = max(1, int(alpha * n_frames)) if n_frames else 0
+    for episode in ranked:
+        if wanted <= 0:
+            break
+        taken = min(wanted, episode.end - episode.start + 1)
+        mask[episode.start : episode.start + taken, episode.env_index] = True
+        wanted -= taken
     return mask
 
 
@@ -72,14 +103,18 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         policy: str | type[ActorCriticPolicy],
         env: GymEnv | str,
         cvar_alpha: float = 0.2,
+        selection: str = "episodes",
         _init_setup_model: bool = True,
         **ppo_kwargs: Any,
     ) -> None:
         cvar_alpha = check_alpha(cvar_alpha, "cvar_alpha")
+        if not isinstance(selection, str) or selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
         check_buffer_class(ppo_kwargs.get("rollout_buffer_class"), self.selection_buffer_classes)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)  # type: ignore[call-arg]
         check_raw_rewards(self.env, type(self).__name__)
         self.cvar_alpha = cvar_alpha
+        self.selection = selection
         self._init_episode_returns()
         if _init_setup_model:
             self._setup_model()
@@ -90,7 +125,9 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         super()._setup_model()  # type: ignore[misc]
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
-        self.rollout_buffer.set_mask(worst_episode_mask(episodes, self.n_steps, self.cvar_alpha))
+        # Models saved before the option existed select episodes.
+        select = worst_frame_mask if getattr(self, "selection", "episodes") == "frames" else worst_episode_mask
+        self.rollout_buffer.set_mask(select(episodes, self.n_steps, self.cvar_alpha))
 
     def train(self) -> None:
         n_selected = self.rollout_buffer.n_selected
@@ -131,6 +168,9 @@ class CVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, PPO):  # type: ignore[misc]
     :param policy: The policy model to use (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``, ...).
     :param env: The environment to learn from (if registered in Gym, can be str). Rewards must be raw.
     :param cvar_alpha: CVaR level ``α``, ``0 < α <= 1``.
+    :param selection: ``"episodes"``: the transitions of the worst-α episodes (the paper's text); ``"frames"``: the
+        worst α of the transitions, ranked by their episode's return (the paper's reference code;
+        :func:`worst_frame_mask`).
     :param training_options: As :class:`~sb3_cvar.CappedPPO`'s: ``None`` for SB3's ``PPO.train()`` (on the selected
         transitions), or the reference code's update (a :class:`~sb3_cvar.common.training.TrainingOptions` or a
         mapping of its fields).
@@ -165,6 +205,7 @@ class CVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, PPO):  # type: ignore[misc]
         policy: str | type[ActorCriticPolicy],
         env: GymEnv | str,
         cvar_alpha: float = 0.2,
+        selection: str = "episodes",
         training_options: TrainingOptions | Mapping[str, Any] | None = None,
         learning_rate: float | Schedule = 3e-4,
         n_steps: int = 2048,

@@ -30,6 +30,7 @@ class MaskableCVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, MaskablePPO):  # ty
     :param policy: The policy model (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``).
     :param env: The environment; it must expose ``action_masks()``. Rewards must be raw.
     :param cvar_alpha: CVaR level ``α``, ``0 < α <= 1``.
+    :param selection: See :class:`~sb3_cvar.CVaRPPO`.
     :param training_options: See :class:`~sb3_cvar.CVaRPPO`.
     :param learning_rate: As MaskablePPO's.
     :param n_steps: As MaskablePPO's.
@@ -62,6 +63,7 @@ class MaskableCVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, MaskablePPO):  # ty
         policy: str | type[MaskableActorCriticPolicy],
         env: GymEnv | str,
         cvar_alpha: float = 0.2,
+        selection: str = "episodes",
         training_options: TrainingOptions | Mapping[str, Any] | None = None,
         learning_rate: float | Schedule = 3e-4,
         n_steps: int = 2048,
