@@ -106,3 +106,12 @@ CappedLunarLander-v0:
   max_grad_norm: 1.0
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.2
+  # The paper's reference-code PPO update, as the other CVaR-PPO rows: rewards / 256, advantages standardised over
+  # the whole rollout before the worst-alpha selection and recomputed every epoch, smooth-L1 value loss with weight 1.
+  # SB3's update standardises the selected transitions' advantages among themselves (results: benchmarks/RESULTS.md).
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    recompute_advantages: True
+    value_loss: "huber"
+  vf_coef: 1.0
