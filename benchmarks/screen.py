@@ -36,6 +36,10 @@ RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 
 _NET = "net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False"
 _REFERENCE_PPO = ("cap_eta:0.2", "target_kl:None", "minibatch_sampling:'permutation'")
+#: The reference code's PPO update on a row trained with SB3's (rewards / 256, advantages standardised per rollout and
+#: recomputed per epoch, smooth-L1 value loss with weight 1).
+_REFERENCE_UPDATE = ("reward_scale:0.00390625", "advantage_normalization:'rollout'", "recompute_advantages:True",
+                     "value_loss:'huber'", "vf_coef:1.0")
 
 
 @dataclass(frozen=True)
@@ -102,8 +106,9 @@ ARMS: dict[str, Arm] = _arms(*(
         ("n_epochs:5",)),
     Arm("reference_training_lunar_cvar_ppo", "lunar_lander_cvar_ppo", "the reference code's PPO update: rewards / 256, "
         "advantages standardised over the whole rollout before the selection, Huber value loss with weight 1",
-        ("reward_scale:0.00390625", "advantage_normalization:'rollout'", "recompute_advantages:True",
-         "value_loss:'huber'", "vf_coef:1.0")),
+        _REFERENCE_UPDATE),
+    Arm("reference_training_lunar", "lunar_lander", "Return Capping with the reference code's PPO update (as "
+        "reference_training_lunar_cvar_ppo): against the late losses of a good policy", _REFERENCE_UPDATE),
 ))  # fmt: skip
 
 
