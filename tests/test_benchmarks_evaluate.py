@@ -189,3 +189,19 @@ def test_runs_recorded_elsewhere_are_kept_and_not_rerun(tmp_path: Path, monkeypa
     monkeypatch.setattr(evaluate, "run_one", lambda run, *args: ran.append(run.seed) or {"returncode": 0, "wall_time_s": 0})
     assert evaluate.main(["run", "--rows", row.name, "--workers", "1"]) == 0
     assert sorted(ran) == list(range(1002, 1010))  # the recorded seeds are not run again
+
+
+@pytest.mark.parametrize("algo", ["ppo_mask", "maskable_cvar_pg"])
+def test_exact_cvar_scores_the_baselines_saved_models_too(tmp_path: Path, algo: str) -> None:
+    # The vehicle's baseline lines (issue 28) are scored exactly like Return Capping's.
+    from rl_zoo3.utils import ALGOS
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_cvar.exact import return_distribution
+
+    env = make_vec_env("CappedAutonomousVehicle-v0", n_envs=1, seed=0)
+    kwargs = {"n_steps": 64, "batch_size": 64} if "pg" not in algo else {"n_steps": 64}
+    model = ALGOS[algo]("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [8]}, **kwargs)
+    model.save(tmp_path / "model.zip")
+    value = evaluate._exact_cvar("CappedAutonomousVehicle-v0", algo, tmp_path / "model.zip", {}, 0.05)
+    assert value == pytest.approx(return_distribution("CappedAutonomousVehicle-v0", model).cvar(0.05))
