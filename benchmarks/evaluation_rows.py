@@ -43,6 +43,7 @@ class EvalRow:
         mixed in by MIX; :class:`benchmarks.grid_run.Run`); it runs the same block, first.
     :param x_offset: Env steps to add to the row's curves in the paper's figures (the offset lines: the steps its
         ``start_from`` run took).
+    :param above_row: A row whose latest block's mean this row's must exceed for the target (its own block).
     :param block_size: Seeds of the row's blocks: :data:`BLOCK_SIZE` for a row with a target, down to
         :data:`FIGURE_BLOCK_SIZE` for a line that only a figure draws (the paper's seeds where it states them).
     """
@@ -60,6 +61,7 @@ class EvalRow:
     n_timesteps: int | None = None
     start_from: EvalRow | None = None
     x_offset: int = 0
+    above_row: str | None = None
     block_size: int = BLOCK_SIZE
 
     def __post_init__(self) -> None:
@@ -108,7 +110,8 @@ _BETTING = EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75",
 _VEHICLE = EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
                    min_fraction=0.9)  # fmt: skip
 _MAZE = EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
-                ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9)  # fmt: skip
+                ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9,
+                above_row="maze_paper_guard_masked_cvar_ppo")  # fmt: skip
 _DISCRETE = EvalRow("discrete_maze_masked", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
                     ">= 9/10", min_fraction=0.9)  # fmt: skip
 _LUNAR = EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", ">= 9/10, mean >= 240", _LANDER,

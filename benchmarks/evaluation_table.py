@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from benchmarks.evaluation_rows import ROWS
+from benchmarks.evaluation_rows import FIGURE_LINE, ROWS
 from benchmarks.stats import t_interval
 
 __all__ = ["format_mean", "headline_markdown", "summarise", "wilson_interval"]
@@ -33,6 +33,16 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def _latest_mean(evaluation: pd.DataFrame, manifest: Sequence[dict], name: str) -> float | None:
+    """The mean last-10 value of a row's latest block, ``None`` if it has none or it is unfinished."""
+    blocks = [entry["block"] for entry in manifest if entry["row"] == name]
+    if not blocks:
+        return None
+    latest = evaluation[(evaluation["row"] == name) & (evaluation["block"] == blocks[-1])]
+    done = latest[latest["status"] == "done"]
+    return float(done["last10_batch_cvar"].mean()) if len(done) == len(latest) and len(done) else None
+
+
 def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFrame:
     """
     The headline table: per row, its latest block's success fraction (Wilson 95%), mean (t 95%), per-seed values,
@@ -55,12 +65,18 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
         met = n == len(latest) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
         if row.min_mean is not None:
             met = met and mean >= row.min_mean
+        verdict = ("yes" if met else "no") if n == len(latest) else "(block unfinished)"
+        if row.above_row is not None and verdict == "yes":  # a mean above another row's, on its own latest block
+            other = _latest_mean(evaluation, manifest, row.above_row)
+            verdict = f"(no finished block of {row.above_row})" if other is None else ("yes" if mean > other else "no")
+        if row.target == FIGURE_LINE and n == len(latest):
+            verdict = "n/a (a figure's line)"
         out.append({
             "row": name, "env": row.env, "algo": row.algo, "variant": row.run(0).variant, "block": blocks[-1],
             "runs_done": f"{n}/{len(latest)}", "criterion": row.criterion, "successes": successes, "n": n,
             "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
             "mean_ci95": half, "per_seed": " ".join(f"{v:.2f}" for v in values), "target": row.target,
-            "target_met": ("yes" if met else "no") if n == len(latest) else "(block unfinished)",
+            "target_met": verdict,
             "exact_final_mean": float(np.nanmean(done["exact_cvar_final"])) if done["exact_cvar_final"].notna().any()
             else math.nan,
             "exact_best_model_mean": float(np.nanmean(done["exact_cvar_best_model"]))
