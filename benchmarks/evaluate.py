@@ -24,6 +24,7 @@ leaves the training run unchanged (the callbacks evaluate on their own random st
 from __future__ import annotations
 
 import argparse
+import fcntl
 import hashlib
 import json
 import subprocess
@@ -208,7 +209,11 @@ def start_block(row: EvalRow, block: int | None, size: int | None = None, path: 
         "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "zoo_eval_freq": row.zoo_eval_freq,
     }  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"blocks": [*manifest, entry]}, indent=1, default=str) + "\n")
+    with path.with_name(path.name + ".lock").open("w") as lock:  # two `run` commands started at once: both entries kept
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        current = read_manifest(path)
+        if not any(other["row"] == row.name and other["block"] == block for other in current):
+            path.write_text(json.dumps({"blocks": [*current, entry]}, indent=1, default=str) + "\n")
     return entry
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -205,3 +206,17 @@ def test_exact_cvar_scores_the_baselines_saved_models_too(tmp_path: Path, algo: 
     model.save(tmp_path / "model.zip")
     value = evaluate._exact_cvar("CappedAutonomousVehicle-v0", algo, tmp_path / "model.zip", {}, 0.05)
     assert value == pytest.approx(return_distribution("CappedAutonomousVehicle-v0", model).cvar(0.05))
+
+
+def test_blocks_started_at_once_are_all_recorded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two `run` commands started together each write blocks.json; neither entry may be lost.
+    from concurrent.futures import ThreadPoolExecutor
+
+    monkeypatch.setattr(evaluate, "BLOCKS_DIR", tmp_path / "blocks")
+    manifest = tmp_path / "blocks.json"
+    original = evaluate.read_manifest
+    monkeypatch.setattr(evaluate, "read_manifest", lambda path=None: (time.sleep(0.05), original(path))[1])
+    names = ["discrete_maze_masked", "discrete_maze", "vehicle_masked", "lunar_lander"]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        list(pool.map(lambda name: evaluate.start_block(evaluate.ROWS[name], None, path=manifest), names))
+    assert sorted(entry["row"] for entry in original(manifest)) == sorted(names)
