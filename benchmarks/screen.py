@@ -96,6 +96,9 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("ent_0.01_to_50k_nomask", "discrete_maze", "ent_0.01_nomask for the first half of training, then the row's "
         "1e-5", ("ent_coef:0.01", "callback:[{'sb3_cvar.callbacks.EntropyCoefficientSchedule': {'schedule': "
                  "{50000: 1e-05}}}]")),
+    # The sixteenth session's, not run yet: twice the episodes per update (the same 100k steps, half the updates).
+    Arm("n_envs_8_nomask", "discrete_maze", "8 env copies (the row's 4): each update's VaR and gradient over twice the "
+        "episodes while both routes are still sampled", ("n_envs:8",)),
     Arm("eps_lunar", "lunar_lander", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
         (_adam("1e-5", ortho=True),)),
     Arm("eps_maze_reference", "maze_reference_guard_masked", "Adam eps 1e-5 (as eps_lunar)", (_adam("1e-5"),)),
