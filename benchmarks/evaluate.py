@@ -42,7 +42,7 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 from benchmarks import evaluation_collect, paper_figures
 from benchmarks.evaluation_collect import exact_cvar as _exact_cvar  # noqa: F401  (tests call it here)
 from benchmarks.evaluation_collect import recorded_keys_of
-from benchmarks.evaluation_rows import BLOCK_SIZE, FIGURE_BLOCK_SIZE, FIGURE_LINE, ROWS, EvalRow
+from benchmarks.evaluation_rows import BLOCK_SIZE, ROWS, EvalRow
 from benchmarks.evaluation_table import headline_markdown, summarise, wilson_interval
 from benchmarks.legacy_params import translate_row
 from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one, yaml_rows
@@ -74,8 +74,8 @@ def block_seeds(block: int, size: int = BLOCK_SIZE, least: int = BLOCK_SIZE) -> 
 
     :param block: Its first seed, a multiple of 1000, at least 1000.
     :param size: Seeds per block.
-    :param least: The fewest seeds allowed: :data:`BLOCK_SIZE` (10) for a row with a target, ``FIGURE_BLOCK_SIZE``
-        (5) for a line that only a figure draws.
+    :param least: The fewest seeds allowed (a row's ``least_block_size``: 10 for a row with a target, 5 for a line
+        that only a figure draws).
     :raises ValueError: For a selection seed (below 1000), a block not on a multiple of 1000, or too few seeds.
     """
     if block < FIRST_BLOCK or block % FIRST_BLOCK != 0:
@@ -192,8 +192,7 @@ def start_block(row: EvalRow, block: int | None, size: int | None = None, path: 
             )
     if block is None:
         block = next_block(row.name, manifest)
-    seeds = block_seeds(block, row.block_size if size is None else size,
-                        FIGURE_BLOCK_SIZE if row.target == FIGURE_LINE else BLOCK_SIZE)  # fmt: skip
+    seeds = block_seeds(block, row.block_size if size is None else size, row.least_block_size)
     existing = next((entry for entry in mine if entry["block"] == block), None)
     if existing is not None:
         if not same_row(existing, entry_now):

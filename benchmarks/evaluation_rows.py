@@ -65,9 +65,15 @@ class EvalRow:
     block_size: int = BLOCK_SIZE
 
     def __post_init__(self) -> None:
-        least = BLOCK_SIZE if self.target != FIGURE_LINE else FIGURE_BLOCK_SIZE
-        if self.block_size < least:
-            raise ValueError(f"{self.name}: block_size must be >= {least} for target {self.target!r}, got {self.block_size}")
+        if self.block_size < self.least_block_size:
+            raise ValueError(f"{self.name}: block_size must be >= {self.least_block_size} for target {self.target!r}, "
+                             f"got {self.block_size}")  # fmt: skip
+
+    @property
+    def least_block_size(self) -> int:
+        """The fewest seeds a block of this row may have: :data:`FIGURE_BLOCK_SIZE` for a figure's line, else
+        :data:`BLOCK_SIZE`."""
+        return FIGURE_BLOCK_SIZE if self.target == FIGURE_LINE else BLOCK_SIZE
 
     def run(self, seed: int) -> Run:
         """

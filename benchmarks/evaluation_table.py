@@ -33,16 +33,6 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def _latest_mean(evaluation: pd.DataFrame, manifest: Sequence[dict], name: str) -> float | None:
-    """The mean last-10 value of a row's latest block, ``None`` if it has none or it is unfinished."""
-    blocks = [entry["block"] for entry in manifest if entry["row"] == name]
-    if not blocks:
-        return None
-    latest = evaluation[(evaluation["row"] == name) & (evaluation["block"] == blocks[-1])]
-    done = latest[latest["status"] == "done"]
-    return float(done["last10_batch_cvar"].mean()) if len(done) == len(latest) and len(done) else None
-
-
 def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFrame:
     """
     The headline table: per row, its latest block's success fraction (Wilson 95%), mean (t 95%), per-seed values,
@@ -66,9 +56,6 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
         if row.min_mean is not None:
             met = met and mean >= row.min_mean
         verdict = ("yes" if met else "no") if n == len(latest) else "(block unfinished)"
-        if row.above_row is not None and verdict == "yes":  # a mean above another row's, on its own latest block
-            other = _latest_mean(evaluation, manifest, row.above_row)
-            verdict = f"(no finished block of {row.above_row})" if other is None else ("yes" if mean > other else "no")
         if row.target == FIGURE_LINE and n == len(latest):
             verdict = "n/a (a figure's line)"
         out.append({
@@ -83,6 +70,13 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
             if done["exact_cvar_best_model"].notna().any() else math.nan,
             "blocks_used": " ".join(str(block) for block in blocks),
         })  # fmt: skip
+    # A target on another row's mean: that row's own latest block, once it is finished.
+    finished = {r["row"]: r["mean"] for r in out if r["target_met"] != "(block unfinished)"}
+    for r in out:
+        other = ROWS[r["row"]].above_row
+        if other is not None and r["target_met"] == "yes":
+            r["target_met"] = f"(no finished block of {other})" if other not in finished else (
+                "yes" if r["mean"] > finished[other] else "no")  # fmt: skip
     return pd.DataFrame(out)
 
 

@@ -17,7 +17,7 @@ import yaml
 
 from benchmarks.legacy_params import current_params
 
-__all__ = ["HYPERPARAMS_DIR", "MIXING_ALGOS", "REPO_ROOT", "Run", "yaml_rows"]
+__all__ = ["HYPERPARAMS_DIR", "MIXING_ALGOS", "REPO_ROOT", "Run", "repo_relative", "yaml_rows"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
@@ -109,14 +109,14 @@ class Run:
         :param eval_freq: RL Zoo's ``--eval-freq`` (``-1``: no evaluation during training, the grid's default).
         """
         cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", self.algo, "--env", self.env, "--seed", str(self.seed)]
-        cmd += ["-f", _portable(self.directory(runs_dir)), "--eval-freq", str(eval_freq), "--vec-env", "dummy"]
+        cmd += ["-f", repo_relative(self.directory(runs_dir)), "--eval-freq", str(eval_freq), "--vec-env", "dummy"]
         cmd += ["--num-threads", "1"]
         budget = n_timesteps if n_timesteps is not None else self.n_timesteps
         if budget is not None:
             cmd += ["-n", str(budget)]
         params = ([f"min_cap:{self.min_cap!r}"] if self.min_cap is not None else []) + list(extra_params)
         if self.start_from is not None:
-            model = _portable(self.start_from.final_model(runs_dir))
+            model = repo_relative(self.start_from.final_model(runs_dir))
             if self.algo in MIXING_ALGOS:
                 params.append(f"risk_neutral_model:{model!r}")
             else:
@@ -130,9 +130,13 @@ class Run:
         return cmd
 
 
-def _portable(path: Path) -> str:
-    """A path relative to the repository root where it lies inside it (runs start there: ``command.txt`` stays
-    portable)."""
+def repo_relative(path: Path) -> str:
+    """
+    A path relative to the repository root where it lies inside it (runs start there: ``command.txt`` stays
+    portable), else as given.
+
+    :param path: The path.
+    """
     return str(path.relative_to(REPO_ROOT) if path.is_relative_to(REPO_ROOT) else path)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from benchmarks.evaluation_rows import ROWS
+from benchmarks.run_grid import MIN_CAPS
 from benchmarks.summary import PAPER_REFERENCE
 
 __all__ = ["CLAIMS", "FIGURES", "Line", "PaperFigure"]
@@ -85,6 +86,22 @@ def _baselines(main: str, label: str, masked: bool = True) -> tuple[Line, ...]:
             Line(f"{main}_ppo", f"Expected value (PPO){mark}"))  # fmt: skip
 
 
+def _min_caps(main: str, conservative: str) -> tuple[Line, ...]:
+    """
+    Return Capping's three lines at the paper's minimum caps (``run_grid.MIN_CAPS``), lowest first: the main row at
+    its own cap, ``<main>_min_cap_<X>`` at the others.
+
+    :param main: The main evaluation row.
+    :param conservative: What the lowest cap is.
+    """
+    optimal, expected, lowest = MIN_CAPS[ROWS[main].env]
+    return tuple(
+        Line(f"{main}_min_cap_{cap:g}" if f"{main}_min_cap_{cap:g}" in ROWS else main, f"C^M = {cap:g} ({what})", cap)
+        for cap, what in ((lowest, conservative), (expected, "CVaR of the expected-value policy"),
+                          (optimal, "VaR of the CVaR-optimal policy"))
+    )  # fmt: skip
+
+
 _VEHICLE_LINES = _baselines("vehicle_masked", "Return Capping, masked (C^M = -256)")
 _VEHICLE_PAPER = ("CVaR-PPO performs very similarly to Return Capping, CVaR-PG takes significantly longer to converge; "
                   "two of CVaR-PPO's eight seeds never reached the goal")  # fmt: skip
@@ -97,9 +114,7 @@ FIGURES: tuple[PaperFigure, ...] = (
     ),
     PaperFigure(
         "paper_betting_min_caps", "Betting Game, Return Capping: minimum cap",
-        (Line("betting", "C^M = 0 (conservative: never bet)", 0.0),
-         Line("betting_min_cap_-16", "C^M = -16 (CVaR of the expected-value policy)", -16.0),
-         Line("betting_min_cap_16", "C^M = 16 (VaR of the CVaR-optimal policy)", 16.0)),
+        _min_caps("betting", "conservative: never bet"),
         "the minimum cap affects performance, the VaR of the CVaR-optimal policy (16) gives the best results, and all "
         "three are above the baselines", "highest_best",
     ),
@@ -115,9 +130,7 @@ FIGURES: tuple[PaperFigure, ...] = (
     ),
     PaperFigure(
         "paper_vehicle_min_caps", "Autonomous Vehicle, Return Capping (masked): minimum cap",
-        (Line("vehicle_masked", "C^M = -256 (CVaR of the random policy)", -256.0),
-         Line("vehicle_masked_min_cap_6", "C^M = 6 (CVaR of the expected-value policy)", 6.0),
-         Line("vehicle_masked_min_cap_27", "C^M = 27 (VaR of the CVaR-optimal policy)", 27.0)),
+        _min_caps("vehicle_masked", "CVaR of the random policy"),
         "the minimum cap had minimal effect on training", "insensitive",
     ),
     PaperFigure(
@@ -129,9 +142,7 @@ FIGURES: tuple[PaperFigure, ...] = (
     ),
     PaperFigure(
         "paper_maze_min_caps", "Continuous Guarded Maze, Return Capping (masked): minimum cap",
-        (Line("maze_paper_guard_masked", "C^M = -151 (conservative)", -151.0),
-         Line("maze_paper_guard_masked_min_cap_-54", "C^M = -54 (CVaR of the expected-value policy)", -54.0),
-         Line("maze_paper_guard_masked_min_cap_-3.7", "C^M = -3.7 (VaR of the CVaR-optimal policy)", -3.7)),
+        _min_caps("maze_paper_guard_masked", "conservative"),
         "the final policy is highly sensitive to the minimum cap, and the lowest cap is best (a high cap converges "
         "to the shorter risk-neutral route)", "lowest_best",
     ),
@@ -143,9 +154,7 @@ FIGURES: tuple[PaperFigure, ...] = (
     ),
     PaperFigure(
         "paper_discrete_maze_min_caps", "Discrete Guarded Maze, Return Capping (masked): minimum cap",
-        (Line("discrete_maze_masked", "C^M = -90 (conservative)", -90.0),
-         Line("discrete_maze_masked_min_cap_-40", "C^M = -40 (CVaR of the expected-value policy)", -40.0),
-         Line("discrete_maze_masked_min_cap_-4", "C^M = -4 (VaR of the CVaR-optimal policy)", -4.0)),
+        _min_caps("discrete_maze_masked", "conservative"),
         "the final policy is highly sensitive to the minimum cap, and the lowest cap is best: a high cap converges to "
         "the shorter risk-neutral route, a low one leaves the policy indifferent to path length while returns are "
         "above it, which lets it find the guard-avoiding route", "lowest_best",
@@ -162,9 +171,7 @@ FIGURES: tuple[PaperFigure, ...] = (
     ),
     PaperFigure(
         "paper_lunar_lander_min_caps", "Lunar Lander, Return Capping: minimum cap",
-        (Line("lunar_lander_min_cap_-128", "C^M = -128 (conservative)", -128.0),
-         Line("lunar_lander", "C^M = 200 (CVaR of the expected-value policy)", 200.0),
-         Line("lunar_lander_min_cap_270", "C^M = 270 (VaR of the CVaR-optimal policy)", 270.0)),
+        _min_caps("lunar_lander", "conservative"),
         "unlike the other envs, the conservative minimum cap (-128) does not converge consistently to the optimal "
         "CVaR policy; the baselines figure uses the risk-neutral policy's CVaR (200)", "lowest_worst",
     ),

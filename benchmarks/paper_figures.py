@@ -21,7 +21,7 @@ import pandas as pd
 from benchmarks.evaluation_rows import ROWS
 from benchmarks.evaluation_table import format_mean, summarise
 from benchmarks.figures import _plot_band
-from benchmarks.paper_figure_data import CLAIMS, FIGURES, Line, PaperFigure
+from benchmarks.paper_figure_data import FIGURES, Line, PaperFigure
 from benchmarks.stats import ENV_ALPHA, exact_optimum, steps_to_threshold, t_interval
 
 __all__ = ["FIGURES", "Line", "PaperFigure", "agreement", "figure_table", "main", "markdown", "plot_figure", "write"]
@@ -55,17 +55,17 @@ def figure_table(figure: PaperFigure, headline: pd.DataFrame, evaluation: pd.Dat
     return pd.DataFrame(rows)
 
 
-def _line_curves(table_row: object, curves: pd.DataFrame, excluded: str = "") -> pd.DataFrame:
-    """A line's curves from its block (its row's ``x_offset`` added to the env steps, excluded seeds left out)."""
+def _line_curves(table_row: object, curves: pd.DataFrame) -> pd.DataFrame:
+    """A line's curves from its block (its row's ``x_offset`` added to the env steps, its ``excluded`` seeds left out)."""
     line = curves[(curves["row"] == table_row.row) & (curves["block"] == table_row.block)]  # type: ignore[attr-defined]
-    if excluded:
-        line = line[~line["seed"].isin([int(seed) for seed in excluded.split()])]
+    if table_row.excluded:  # type: ignore[attr-defined]
+        line = line[~line["seed"].isin([int(seed) for seed in table_row.excluded.split()])]  # type: ignore[attr-defined]
     return line.assign(env_steps=line["env_steps"] + ROWS[table_row.row].x_offset)  # type: ignore[attr-defined]
 
 
 def _steps_to_criterion(table_row: object, curves: pd.DataFrame) -> float:
     """Env steps at which a line's mean curve over seeds reaches its row's criterion (NaN: never)."""
-    line = _line_curves(table_row, curves, table_row.excluded)  # type: ignore[attr-defined]
+    line = _line_curves(table_row, curves)
     mean = line.groupby("env_steps")["batch_cvar"].mean().sort_index()
     return steps_to_threshold(mean.index.to_numpy(), mean.to_numpy(), ROWS[table_row.row].threshold)  # type: ignore[attr-defined]
 
@@ -79,8 +79,6 @@ def agreement(figure: PaperFigure, table: pd.DataFrame, curves: pd.DataFrame | N
     :param curves: ``evaluation_curves.csv`` (needed by ``first_faster``).
     :return: ``"Not comparable yet: ..."``, ``"Agrees: ..."`` or ``"Differs: ..."``.
     """
-    if figure.claim not in CLAIMS:
-        raise ValueError(f"claim must be one of {CLAIMS}, got {figure.claim!r}")
     about = [line for line in figure.lines if not figure.claim_rows or line.row in figure.claim_rows]
     missing = [line.label for line in about if table.empty or line.row not in set(table["row"])]
     unfinished = [] if table.empty else [
@@ -163,7 +161,7 @@ def plot_figure(figure: PaperFigure, table: pd.DataFrame, curves: pd.DataFrame, 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     drawn = False
     for r in table.itertuples():
-        line = _line_curves(r, curves, r.excluded)
+        line = _line_curves(r, curves)
         if not line.empty:
             _plot_band(ax, line, f"{r.label}, block {r.block}")
             drawn = True

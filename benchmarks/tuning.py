@@ -44,6 +44,7 @@ from typing import Any
 import optuna
 import pandas as pd
 
+from benchmarks.grid_run import repo_relative
 from benchmarks.run_grid import REPO_ROOT, Run, is_done, run_one
 
 __all__ = ["ALGO", "ENV", "TrialRun", "evaluate", "main", "markdown", "study_summary", "tune"]
@@ -76,12 +77,8 @@ class TrialRun(Run):
         """The shipped row's command plus ``--trial-id`` on this script's study."""
         return [
             *super().command(runs_dir, n_timesteps, extra_params),
-            "--storage", _relative(STORAGE), "--study-name", STUDY_NAME, "--trial-id", str(self.trial),
+            "--storage", repo_relative(STORAGE), "--study-name", STUDY_NAME, "--trial-id", str(self.trial),
         ]  # fmt: skip
-
-
-def _relative(path: Path) -> str:
-    return str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path)
 
 
 def tune_command(log_folder: Path, seed: int) -> list[str]:
@@ -95,7 +92,7 @@ def tune_command(log_folder: Path, seed: int) -> list[str]:
     return [
         sys.executable, "-m", "rl_zoo3.train", "--algo", ALGO, "--env", ENV, "-n", str(N_TIMESTEPS), "-optimize",
         "--sampler", "tpe", "--pruner", "median", "--n-evaluations", str(N_EVALUATIONS),
-        "--storage", _relative(STORAGE), "--study-name", STUDY_NAME, "--seed", str(seed), "-f", _relative(log_folder),
+        "--storage", repo_relative(STORAGE), "--study-name", STUDY_NAME, "--seed", str(seed), "-f", repo_relative(log_folder),
         "--n-trials", "1", "--no-optim-plots",
     ]  # fmt: skip
 

@@ -34,6 +34,20 @@ def make_model(algo: type[CVaRPPO], **kwargs) -> CVaRPPO:
     return algo("MlpPolicy", vec_env(masked=algo is MaskableCVaRPPO), **kwargs, **TINY)
 
 
+def selection_masks(model: CVaRPPO, rollouts: int) -> list[np.ndarray]:
+    """The buffer's selection mask at each of ``rollouts`` updates of ``model`` (trained for that many rollouts)."""
+    masks = []
+    original_train = model.train
+
+    def train_and_record() -> None:
+        masks.append(model.rollout_buffer.sample_mask.copy())
+        original_train()
+
+    model.train = train_and_record  # type: ignore[method-assign]
+    model.learn(rollouts * model.n_steps * len(SCRIPTS))
+    return masks
+
+
 def brute_force_mask(n_steps: int, rollout: int, alpha: float) -> np.ndarray:
     """Mask of rollout ``rollout`` computed from the scripts alone: numpy's quantile, explicit episode lists."""
     start, stop = rollout * n_steps, (rollout + 1) * n_steps
@@ -62,16 +76,7 @@ def brute_force_mask(n_steps: int, rollout: int, alpha: float) -> np.ndarray:
 @pytest.mark.parametrize("alpha", [0.2, 0.5, 1.0])
 def test_mask_selects_exactly_the_worst_alpha_episodes(algo: type[CVaRPPO], alpha: float) -> None:
     n_steps = 6
-    model = make_model(algo, cvar_alpha=alpha, n_steps=n_steps, batch_size=4)
-    masks = []
-    original_train = model.train
-
-    def train_and_record() -> None:
-        masks.append(model.rollout_buffer.sample_mask.copy())
-        original_train()
-
-    model.train = train_and_record  # type: ignore[method-assign]
-    model.learn(5 * n_steps * len(SCRIPTS))
+    masks = selection_masks(make_model(algo, cvar_alpha=alpha, n_steps=n_steps, batch_size=4), 5)
     assert len(masks) == 5
     for rollout, mask in enumerate(masks):
         np.testing.assert_array_equal(mask, brute_force_mask(n_steps, rollout, alpha), err_msg=f"rollout {rollout}")
@@ -203,16 +208,7 @@ def brute_force_frame_mask(n_steps: int, rollout: int, alpha: float) -> np.ndarr
 @pytest.mark.parametrize("alpha", [0.2, 0.5, 1.0])
 def test_frame_selection_keeps_the_worst_alpha_transitions(algo: type[CVaRPPO], alpha: float) -> None:
     n_steps = 6
-    model = make_model(algo, cvar_alpha=alpha, selection="frames", n_steps=n_steps, batch_size=4)
-    masks = []
-    original_train = model.train
-
-    def train_and_record() -> None:
-        masks.append(model.rollout_buffer.sample_mask.copy())
-        original_train()
-
-    model.train = train_and_record  # type: ignore[method-assign]
-    model.learn(5 * n_steps * len(SCRIPTS))
+    masks = selection_masks(make_model(algo, cvar_alpha=alpha, selection="frames", n_steps=n_steps, batch_size=4), 5)
     for rollout, mask in enumerate(masks):
         np.testing.assert_array_equal(mask, brute_force_frame_mask(n_steps, rollout, alpha), err_msg=f"rollout {rollout}")
     # it is not the episode selection: at 0.5 some rollout cuts an episode, or takes another number of transitions
