@@ -112,6 +112,10 @@ ARMS: dict[str, Arm] = _arms(*(
         _REFERENCE_UPDATE),
     Arm("reference_training_lunar", "lunar_lander", "Return Capping with the reference code's PPO update (as "
         "reference_training_lunar_cvar_ppo): against the late losses of a good policy", _REFERENCE_UPDATE),
+    # The seventeenth session's: a good policy's late collapses start from one bad batch, and the cap's drop to the
+    # minimum cap then gives one very large update (approx_kl up to 0.87); smaller late steps, RL Zoo's own way.
+    Arm("lr_linear_lunar", "lunar_lander", "learning rate 1e-3 decayed linearly to 0 (RL Zoo's lin_1e-3): small "
+        "steps late, when a good policy collapses", ("learning_rate:'lin_1e-3'",)),
 ))  # fmt: skip
 
 
