@@ -119,7 +119,8 @@ CappedLunarLander-v0:
   policy: "MlpPolicy"
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 1e-3
+  # Decayed linearly to 0 (the paper: a constant 1e-3): small late steps keep a good policy from collapsing.
+  learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
