@@ -116,6 +116,8 @@ ARMS: dict[str, Arm] = _arms(*(
     # minimum cap then gives one very large update (approx_kl up to 0.87); smaller late steps, RL Zoo's own way.
     Arm("lr_linear_lunar", "lunar_lander", "learning rate 1e-3 decayed linearly to 0 (RL Zoo's lin_1e-3): small "
         "steps late, when a good policy collapses", ("learning_rate:'lin_1e-3'",)),
+    Arm("lr_linear_maze_reference", "maze_reference_guard_masked", "lr_linear_lunar's change on the continuous maze "
+        "(reference guard): against its late loss of the guard-avoiding route", ("learning_rate:'lin_1e-3'",)),
 ))  # fmt: skip
 
 
