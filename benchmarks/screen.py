@@ -40,6 +40,8 @@ _REFERENCE_PPO = ("cap_eta:0.2", "target_kl:None", "minibatch_sampling:'permutat
 #: recomputed per epoch, smooth-L1 value loss with weight 1).
 _REFERENCE_UPDATE = ("reward_scale:0.00390625", "advantage_normalization:'rollout'", "recompute_advantages:True",
                      "value_loss:'huber'", "vf_coef:1.0")
+#: The learning rate decayed linearly from 1e-3 to 0 (RL Zoo's ``lin_`` schedule).
+_LR_LINEAR = ("learning_rate:'lin_1e-3'",)
 
 
 @dataclass(frozen=True)
@@ -96,7 +98,8 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("ent_0.01_to_50k_nomask", "discrete_maze", "ent_0.01_nomask for the first half of training, then the row's "
         "1e-5", ("ent_coef:0.01", "callback:[{'sb3_cvar.callbacks.EntropyCoefficientSchedule': {'schedule': "
                  "{50000: 1e-05}}}]")),
-    # The sixteenth session's, not run yet: twice the episodes per update (the same 100k steps, half the updates).
+    # The sixteenth session's: twice the episodes per update (the same 100k steps, half the updates); stopped after
+    # seeds 320-324 in the seventeenth (study_findings.md).
     Arm("n_envs_8_nomask", "discrete_maze", "8 env copies (the row's 4): each update's VaR and gradient over twice the "
         "episodes while both routes are still sampled", ("n_envs:8",)),
     Arm("eps_lunar", "lunar_lander", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
@@ -115,9 +118,9 @@ ARMS: dict[str, Arm] = _arms(*(
     # The seventeenth session's: a good policy's late collapses start from one bad batch, and the cap's drop to the
     # minimum cap then gives one very large update (approx_kl up to 0.87); smaller late steps, RL Zoo's own way.
     Arm("lr_linear_lunar", "lunar_lander", "learning rate 1e-3 decayed linearly to 0 (RL Zoo's lin_1e-3): small "
-        "steps late, when a good policy collapses", ("learning_rate:'lin_1e-3'",)),
+        "steps late, when a good policy collapses", _LR_LINEAR),
     Arm("lr_linear_maze_reference", "maze_reference_guard_masked", "lr_linear_lunar's change on the continuous maze "
-        "(reference guard): against its late loss of the guard-avoiding route", ("learning_rate:'lin_1e-3'",)),
+        "(reference guard): against its late loss of the guard-avoiding route", _LR_LINEAR),
 ))  # fmt: skip
 
 
