@@ -19,7 +19,7 @@ from benchmarks.run_grid import is_done
 from benchmarks.stats import ENV_ALPHA
 from benchmarks.summary import analyse_run
 
-__all__ = ["collect", "exact_cvar", "recorded_keys_of", "type_value"]
+__all__ = ["collect", "exact_cvar", "recorded_exact_of", "recorded_keys_of", "type_value"]
 
 
 def recorded_keys_of(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
@@ -28,6 +28,32 @@ def recorded_keys_of(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
         return set()
     return {(str(r), int(b), int(s)) for r, b, s in zip(recorded["row"], recorded["block"], recorded["seed"], strict=True)}
 
+
+def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tuple[float, float] | None:
+    """
+    The exact CVaRs a recorded ``evaluation.csv`` row already holds for this same run, ``None`` if it holds none.
+
+    The same run: the same row, block, seed and frozen YAML (``yaml_hash``), and the same env steps and last-10
+    batch CVaR read from its logs now, so a rerun or a changed row is scored afresh. The exact solve of a betting
+    model takes tens of CPU seconds; reusing it keeps ``collect`` cheap while blocks train.
+
+    :param recorded: The recorded ``evaluation.csv`` rows (may be empty).
+    :param base: The run's ``row``, ``block``, ``seed`` and ``yaml_hash``.
+    :param summary: The run's summary (``env_steps``, ``last10_batch_cvar``) from its logs.
+    :return: ``(exact_cvar_final, exact_cvar_best_model)`` or ``None``.
+    """
+    needed = {"row", "block", "seed", "yaml_hash", "env_steps", "last10_batch_cvar", "exact_cvar_final",
+              "exact_cvar_best_model"}  # fmt: skip
+    if recorded.empty or not needed <= set(recorded.columns):
+        return None
+    same = recorded[(recorded["row"] == base["row"]) & (recorded["block"] == base["block"])
+                    & (recorded["seed"] == base["seed"]) & (recorded["yaml_hash"] == base["yaml_hash"])]  # fmt: skip
+    for _, old in same.iterrows():
+        if int(old["env_steps"]) == int(summary["env_steps"]) and math.isclose(
+            float(old["last10_batch_cvar"]), float(summary["last10_batch_cvar"]), rel_tol=1e-9, abs_tol=1e-9
+        ):
+            return float(old["exact_cvar_final"]), float(old["exact_cvar_best_model"])
+    return None
 
 
 def exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float) -> float:
@@ -101,12 +127,15 @@ def collect(
             zoo_dir = RunLogs(folder, row.env, row.algo, run.variant, seed, done).zoo_dir
             assert zoo_dir is not None
             kwargs = dict(row.env_kwargs)
+            reused = recorded_exact_of(recorded_rows, base, summary)
+            if reused is None:
+                reused = (exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
+                          exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha))  # fmt: skip
             rows.append({
                 **base, "status": "done", "env_steps": summary["env_steps"],
                 "last10_batch_cvar": summary["last10_batch_cvar"], "final_batch_cvar": summary["final_batch_cvar"],
                 "success": bool(summary["last10_batch_cvar"] >= row.threshold),
-                "exact_cvar_final": exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
-                "exact_cvar_best_model": exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha),
+                "exact_cvar_final": reused[0], "exact_cvar_best_model": reused[1],
                 "optimum": summary["optimum"], "cpu_time_s": done.get("cpu_time_s", math.nan),
             })  # fmt: skip
             curves.append(

@@ -220,3 +220,42 @@ def test_blocks_started_at_once_are_all_recorded(tmp_path: Path, monkeypatch: py
     with ThreadPoolExecutor(max_workers=4) as pool:
         list(pool.map(lambda name: evaluate.start_block(evaluate.ROWS[name], None, path=manifest), names))
     assert sorted(entry["row"] for entry in original(manifest)) == sorted(names)
+
+
+def test_collect_reuses_a_recorded_exact_cvar_and_solves_a_changed_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The exact solve of a betting model costs tens of CPU seconds: `collect` takes it from the recorded row of the
+    # same run, and solves again only when the run's logs no longer match that row.
+    from benchmarks import evaluation_collect
+
+    row = evaluate.ROWS["betting"]
+    entry = {"row": row.name, "block": 1000, "seeds": [1000, 1001], "yaml_hash": "abc"}
+    for seed in entry["seeds"]:
+        folder = row.run(seed).directory(tmp_path)
+        folder.mkdir(parents=True)
+        (folder / "done.json").write_text(json.dumps({"cpu_time_s": 1.0}))
+    last10 = {1000: 4.07, 1001: 3.95}
+
+    class Logs:
+        def __init__(self, folder: Path, *args: object) -> None:
+            self.seed, self.zoo_dir = args[3], folder
+
+    def analysed(logs: Logs) -> tuple[dict, pd.DataFrame]:
+        summary = {"env_steps": 1000, "last10_batch_cvar": last10[logs.seed], "final_batch_cvar": 0.0, "optimum": 8.0}
+        return summary, pd.DataFrame({"seed": [logs.seed], "update": [1], "env_steps": [1000], "batch_cvar": [0.0]})
+
+    solved: list[str] = []
+    monkeypatch.setattr(evaluation_collect, "is_done", lambda run, runs_dir: True)
+    monkeypatch.setattr(evaluation_collect, "RunLogs", Logs)
+    monkeypatch.setattr(evaluation_collect, "analyse_run", analysed)
+    monkeypatch.setattr(evaluation_collect, "exact_cvar", lambda *args: solved.append(args[2].name) or 1.5)
+    recorded = pd.DataFrame({"row": row.name, "block": 1000, "seed": [1000, 1001], "yaml_hash": "abc",
+                             "env_steps": 1000, "last10_batch_cvar": [4.07, 3.0], "status": "done",
+                             "exact_cvar_final": [4.5, 2.5], "exact_cvar_best_model": [4.6, 2.6]})  # fmt: skip
+    evaluation, _ = evaluation_collect.collect([entry], tmp_path, (recorded, pd.DataFrame()))
+    assert list(evaluation["exact_cvar_final"]) == [4.5, 1.5] and list(evaluation["exact_cvar_best_model"]) == [4.6, 1.5]
+    assert len(solved) == 2  # seed 1001's logs differ from its recorded row: both of its models solved, seed 1000's none
+    solved.clear()
+    evaluation_collect.collect([{**entry, "yaml_hash": "new"}], tmp_path, (recorded, pd.DataFrame()))
+    assert len(solved) == 4  # another frozen row: nothing reused
