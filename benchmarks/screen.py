@@ -121,6 +121,10 @@ ARMS: dict[str, Arm] = _arms(*(
         "steps late, when a good policy collapses", _LR_LINEAR),
     Arm("lr_linear_maze_reference", "maze_reference_guard_masked", "lr_linear_lunar's change on the continuous maze "
         "(reference guard): against its late loss of the guard-avoiding route", _LR_LINEAR),
+    # The eighteenth session's: both guards share the YAML row CappedGuardedMaze-v0, so a change for one is a change
+    # for both; this arm checks the paper guard under it before the shared row can take it.
+    Arm("lr_linear_maze_paper", "maze_paper_guard_masked", "lr_linear_maze_reference's change at the paper's guard: "
+        "the shared YAML row takes it only if this guard does not lose by it", _LR_LINEAR),
 ))  # fmt: skip
 
 
