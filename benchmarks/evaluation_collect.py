@@ -29,6 +29,11 @@ def recorded_keys_of(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
     return {(str(r), int(b), int(s)) for r, b, s in zip(recorded["row"], recorded["block"], recorded["seed"], strict=True)}
 
 
+def _of_run(frame: pd.DataFrame, row: str, block: int, seed: int) -> pd.DataFrame:
+    """The lines of a recorded table (``evaluation.csv`` or its curves) that belong to one run of a block."""
+    return frame[(frame["row"] == row) & (frame["block"] == block) & (frame["seed"] == seed)]
+
+
 def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tuple[float, float] | None:
     """
     The exact CVaRs a recorded ``evaluation.csv`` row already holds for this same run, ``None`` if it holds none.
@@ -46,9 +51,8 @@ def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tupl
               "exact_cvar_best_model"}  # fmt: skip
     if recorded.empty or not needed <= set(recorded.columns):
         return None
-    same = recorded[(recorded["row"] == base["row"]) & (recorded["block"] == base["block"])
-                    & (recorded["seed"] == base["seed"]) & (recorded["yaml_hash"] == base["yaml_hash"])]  # fmt: skip
-    for _, old in same.iterrows():
+    same = _of_run(recorded, base["row"], base["block"], base["seed"])
+    for _, old in same[same["yaml_hash"] == base["yaml_hash"]].iterrows():
         if int(old["env_steps"]) == int(summary["env_steps"]) and math.isclose(
             float(old["last10_batch_cvar"]), float(summary["last10_batch_cvar"]), rel_tol=1e-9, abs_tol=1e-9
         ):
@@ -112,20 +116,19 @@ def collect(
                     "seed": seed, "yaml_hash": entry["yaml_hash"], "alpha": alpha}  # fmt: skip
             folder = run.directory(runs_dir)
             done = json.loads((folder / "done.json").read_text()) if is_done(run, runs_dir) else None
-            analysed = analyse_run(RunLogs(folder, row.env, row.algo, run.variant, seed, done)) if done else None
+            logs = RunLogs(folder, row.env, row.algo, run.variant, seed, done) if done else None
+            analysed = analyse_run(logs) if logs is not None else None
             if analysed is None and (row.name, entry["block"], seed) in recorded_keys:
-                mine = (recorded_rows["row"] == row.name) & (recorded_rows["block"] == entry["block"])
-                rows.append(recorded_rows[mine & (recorded_rows["seed"] == seed)].iloc[0].to_dict())
+                rows.append(_of_run(recorded_rows, row.name, entry["block"], seed).iloc[0].to_dict())
                 if not recorded_curves.empty:
-                    same = (recorded_curves["row"] == row.name) & (recorded_curves["block"] == entry["block"])
-                    curves.append(recorded_curves[same & (recorded_curves["seed"] == seed)])
+                    curves.append(_of_run(recorded_curves, row.name, entry["block"], seed))
                 continue
             if analysed is None:
                 rows.append({**base, "status": "not run"})
                 continue
             summary, curve = analysed
-            zoo_dir = RunLogs(folder, row.env, row.algo, run.variant, seed, done).zoo_dir
-            assert zoo_dir is not None
+            assert logs is not None and logs.zoo_dir is not None
+            zoo_dir = logs.zoo_dir
             kwargs = dict(row.env_kwargs)
             reused = recorded_exact_of(recorded_rows, base, summary)
             if reused is None:
