@@ -94,6 +94,33 @@ def test_action_probabilities_equal_the_mixture_formula(risk_neutral_zip: Path) 
     th.testing.assert_close(log_prob, th.log(expected[th.arange(5), th.tensor([0, 1, 2, 1, 0])]))
 
 
+def test_component_log_probs_are_sb3s_distributions_to_the_last_bit(risk_neutral_zip: Path) -> None:
+    """The rollout's shortcut (no distribution objects) gives exactly what SB3's and torch's distributions give."""
+    policy = mix_model(risk_neutral_zip).policy
+    with th.no_grad():
+        log_p_theta, log_p_rn = policy.component_log_probs(OBS)
+        assert th.equal(log_p_theta, ActorCriticPolicy.get_distribution(policy, OBS).distribution.logits)
+        assert th.equal(log_p_rn, policy.risk_neutral_policy.get_distribution(OBS).distribution.logits)
+        actions, values, log_prob = policy(OBS)
+        assert th.equal(log_prob, policy.get_distribution(OBS).log_prob(actions))
+    assert values.shape == (5, 1)  # stand-ins: CVaR-PG reads no values and never trains the value head
+
+
+def test_a_risk_neutral_policy_with_its_own_distribution_is_asked_through_it(risk_neutral_zip: Path) -> None:
+    policy = mix_model(risk_neutral_zip).policy
+    calls = []
+
+    class Overriding(type(policy.risk_neutral_policy)):  # type: ignore[misc]
+        def get_distribution(self, obs: th.Tensor) -> Any:
+            calls.append(len(obs))
+            return super().get_distribution(obs)
+
+    policy.risk_neutral_policy.__class__ = Overriding
+    with th.no_grad():
+        policy.component_log_probs(OBS)
+    assert calls == [5]
+
+
 def test_risk_neutral_weights_never_change_during_learn(risk_neutral_zip: Path) -> None:
     model = mix_model(risk_neutral_zip)
     original = PPO.load(risk_neutral_zip, device="cpu").policy.state_dict()

@@ -14,6 +14,7 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, PyTorchObs, Schedule
 from stable_baselines3.common.utils import ConstantSchedule
 from torch import nn
+from torch.distributions import Categorical
 
 from sb3_cvar.cvar_pg.cvar_pg import CVaRPG
 
@@ -106,9 +107,9 @@ class MixturePolicy(ActorCriticPolicy):
 
     def component_log_probs(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """:return: ``(log π_θ(·|s), log π_rn(·|s))``, each of shape ``(batch, n_actions)``."""
-        log_p_theta = super().get_distribution(obs).distribution.logits  # type: ignore[union-attr]
+        log_p_theta = _categorical_log_probs(self, ActorCriticPolicy.get_distribution, obs)
         with th.no_grad():
-            log_p_rn = self.risk_neutral_policy.get_distribution(obs).distribution.logits  # type: ignore[union-attr]
+            log_p_rn = _categorical_log_probs(self.risk_neutral_policy, type(self.risk_neutral_policy).get_distribution, obs)
         return log_p_theta, log_p_rn
 
     def get_distribution(self, obs: PyTorchObs) -> CategoricalDistribution:
@@ -116,19 +117,41 @@ class MixturePolicy(ActorCriticPolicy):
         log_p_theta, log_p_rn = self.component_log_probs(obs)
         # log(w p_θ + (1 - w) p_rn), with log w = logsigmoid(z) and log(1 - w) = logsigmoid(-z).
         log_mixture = th.logaddexp(nn.functional.logsigmoid(logit) + log_p_theta, nn.functional.logsigmoid(-logit) + log_p_rn)
-        return CategoricalDistribution(int(self.action_space.n)).proba_distribution(action_logits=log_mixture)  # type: ignore[attr-defined]
+        distribution = CategoricalDistribution(int(self.action_space.n))  # type: ignore[attr-defined]
+        # What SB3's proba_distribution builds, without re-checking logits that are finite by construction.
+        distribution.distribution = Categorical(logits=log_mixture, validate_args=False)
+        return distribution
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         distribution = self.get_distribution(obs)
         actions = distribution.get_actions(deterministic=deterministic)
         log_prob = distribution.log_prob(actions)
-        # SB3's collect_rollouts wants values; the (untrained) value head provides them, CVaR-PG ignores them.
-        values = self.predict_values(obs)
+        # SB3's collect_rollouts stores values; the value head is never trained and CVaR-PG reads no values, so zeros
+        # stand in for them (a rollout step then runs three networks, not four).
+        values = th.zeros((log_prob.shape[0], 1), dtype=log_prob.dtype, device=log_prob.device)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
 
     def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
         distribution = self.get_distribution(obs)
         return self.predict_values(obs), distribution.log_prob(actions), distribution.entropy()
+
+
+def _categorical_log_probs(policy: ActorCriticPolicy, get_distribution: Any, obs: PyTorchObs) -> th.Tensor:
+    """
+    ``log π(·|s)`` of an ``ActorCriticPolicy`` over a ``Discrete`` space: the normalised logits of its action
+    distribution, computed as SB3's ``ActorCriticPolicy.get_distribution`` and torch's ``Categorical`` do, without
+    building the two distribution objects (a rollout step asks for two of these; one env copy makes it per step).
+
+    :param policy: The policy.
+    :param get_distribution: Its class's ``get_distribution`` (a policy that overrides SB3's is asked through it).
+    :param obs: Observations.
+    """
+    sb3_categorical = isinstance(policy.action_dist, CategoricalDistribution)
+    if get_distribution is not ActorCriticPolicy.get_distribution or not sb3_categorical:
+        return get_distribution(policy, obs).distribution.logits
+    features = BasePolicy.extract_features(policy, obs, policy.pi_features_extractor)
+    logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
+    return logits - logits.logsumexp(dim=-1, keepdim=True)  # torch's Categorical(logits=...) normalisation
 
 
 class RiskNeutralPolicy(NamedTuple):
