@@ -9,6 +9,7 @@ Commands::
     python -m benchmarks.evaluate run --rows discrete_maze_masked --block 2000
     python -m benchmarks.evaluate collect     # results/evaluation.csv, evaluation_curves.csv, evaluation.md
     python -m benchmarks.evaluate list        # the rows, their criteria and the blocks each has used
+    python -m benchmarks.evaluate plan        # the runs left of every row's block, with estimated CPU time
 
 The committed ``results/evaluation.csv`` and ``evaluation_curves.csv`` are the record of finished runs: a run they
 hold as done is never run again (its folder under ``benchmarks/blocks/`` may be on another machine), and ``collect``
@@ -42,6 +43,7 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 from benchmarks import evaluation_collect, paper_figures
 from benchmarks.evaluation_collect import exact_cvar as _exact_cvar  # noqa: F401  (tests call it here)
 from benchmarks.evaluation_collect import recorded_keys_of
+from benchmarks.evaluation_plan import remaining, remaining_markdown
 from benchmarks.evaluation_rows import BLOCK_SIZE, ROWS, EvalRow
 from benchmarks.evaluation_table import headline_markdown, summarise, wilson_interval
 from benchmarks.legacy_params import translate_row
@@ -331,6 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("-n", "--n-timesteps", type=int, default=None, help=argparse.SUPPRESS)  # smoke tests only
     commands.add_parser("collect", help="write results/evaluation.csv, evaluation_curves.csv and evaluation.md")
     commands.add_parser("list", help="the rows and the blocks each has used")
+    commands.add_parser("plan", help="the runs left of every row's block, with estimated CPU time")
     args = parser.parse_args(argv)
     if args.command == "run":
         return _run(args)
@@ -338,6 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("\n".join(headline_markdown(write_outputs())))
         return 0
     manifest = read_manifest()
+    if args.command == "plan":
+        print("\n".join(remaining_markdown(remaining(manifest, recorded_runs()[0]))))
+        return 0
     for name, row in ROWS.items():
         used = [str(entry["block"]) for entry in manifest if entry["row"] == name]
         print(f"{name}: {row.env} {row.algo} {row.run(0).variant}; {row.criterion}; target {row.target}; "

@@ -259,3 +259,38 @@ def test_collect_reuses_a_recorded_exact_cvar_and_solves_a_changed_run(
     solved.clear()
     evaluation_collect.collect([{**entry, "yaml_hash": "new"}], tmp_path, (recorded, pd.DataFrame()))
     assert len(solved) == 4  # another frozen row: nothing reused
+
+
+def test_plan_counts_the_runs_left_and_prices_them_from_recorded_cpu_time() -> None:
+    from benchmarks.evaluation_plan import budget, remaining, remaining_markdown
+    from benchmarks.evaluation_rows import ROWS
+
+    def record(row: str, block: int, seed: int, cpu: float, steps: float, status: str = "done") -> dict:
+        return {"row": row, "env": ROWS[row].env, "algo": ROWS[row].algo, "block": block, "seed": seed,
+                "status": status, "cpu_time_s": cpu, "env_steps": steps}  # fmt: skip
+
+    manifest = [{"row": "lunar_lander", "block": 1000, "seeds": list(range(1000, 1010))},
+                {"row": "lunar_lander", "block": 2000, "seeds": list(range(2000, 2010))},
+                {"row": "discrete_maze_masked", "block": 1000, "seeds": list(range(1000, 1010))}]  # fmt: skip
+    runs = [record("lunar_lander", 2000, seed, cpu, 1.5e6) for seed, cpu in ((2000, 300.0), (2001, 600.0), (2002, 450.0))]
+    runs += [record("lunar_lander", 2000, 2003, np.nan, np.nan, "not run")]
+    runs += [record("lunar_lander", 1000, seed, 500.0, 1.5e6) for seed in range(1000, 1010)]  # an old block prices too
+    runs += [record("discrete_maze_masked", 1000, seed, 130.0, 1e5) for seed in range(1000, 1010)]
+    plan = remaining(manifest, pd.DataFrame(runs)).set_index("row")
+
+    assert "discrete_maze_masked" not in plan.index  # its block is finished
+    lander = plan.loc["lunar_lander"]
+    assert (lander["block"], lander["runs_left"]) == (2000, 7)  # the latest block; a 'not run' seed is left
+    # The median CPU s per env step over the recorded runs of (env, algo), times the row's budget.
+    rate = np.median([300.0, 600.0, 450.0] + [500.0] * 10) / 1.5e6
+    assert budget(ROWS["lunar_lander"]) == 1_500_000
+    assert lander["cpu_s_per_run"] == pytest.approx(rate * 1.5e6)
+    assert lander["cpu_s_left"] == pytest.approx(7 * rate * 1.5e6)
+    # Same env and algorithm, its own budget: the offset line runs 1.1M steps.
+    assert budget(ROWS["lunar_lander_offset"]) == 1_100_000
+    assert plan.loc["lunar_lander_offset", "cpu_s_per_run"] == pytest.approx(rate * 1.1e6)
+    assert plan.loc["lunar_lander_offset", "runs_left"] == ROWS["lunar_lander_offset"].block_size
+    assert math.isnan(plan.loc["lunar_lander_mix", "cpu_s_per_run"])  # no MIX run recorded: no estimate
+    text = remaining_markdown(plan.reset_index())
+    assert "lunar_lander_mix (CappedLunarLander-v0 mix_cvar_pg, no block yet): 5 runs left; no recorded run" in "\n".join(text)
+    assert text[-1].startswith(f"total: {int(plan['runs_left'].sum())} runs")
