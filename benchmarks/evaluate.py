@@ -342,7 +342,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     manifest = read_manifest()
     if args.command == "plan":
-        print("\n".join(remaining_markdown(remaining(manifest, recorded_runs()[0]))))
+        summary = RESULTS_DIR / "summary.csv"
+        selection = pd.read_csv(summary) if summary.exists() else None
+        print("\n".join(remaining_markdown(remaining(manifest, recorded_runs()[0], selection))))
         return 0
     for name, row in ROWS.items():
         used = [str(entry["block"]) for entry in manifest if entry["row"] == name]

@@ -2,8 +2,10 @@
 blocks' runs recorded so far (``python -m benchmarks.evaluate plan``).
 
 The estimate of a run is its budget (env steps) times the median CPU seconds per env step of the recorded runs of
-the same env and algorithm (``cpu_time_s`` in ``results/evaluation.csv``, a run's own CPU time); a pair with no
-recorded run has no estimate. It is a plan for a 2-core machine, not a measurement: runs beside another slow down.
+the same env and algorithm (``cpu_time_s`` in ``results/evaluation.csv``, a run's own CPU time). A pair with no
+block run yet is priced from the grid's selection runs of that pair (``steps_per_cpu_s`` in ``results/summary.csv``),
+which may have used an earlier row, so that estimate is marked as rough; a pair with neither has no estimate. It is a
+plan for a 2-core machine, not a measurement: runs beside another slow down.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from benchmarks.grid_run import yaml_rows
 
 __all__ = ["budget", "remaining", "remaining_markdown"]
 
-PLAN_COLUMNS = ["row", "env", "algo", "block", "runs_left", "cpu_s_per_run", "cpu_s_left"]
+PLAN_COLUMNS = ["row", "env", "algo", "block", "runs_left", "cpu_s_per_run", "cpu_s_left", "priced_from"]
 
 
 def budget(row: EvalRow) -> int:
@@ -33,17 +35,23 @@ def budget(row: EvalRow) -> int:
     return int(float((entries.get(row.env) or entries["default"])["n_timesteps"]))
 
 
-def remaining(manifest: Sequence[dict], evaluation: pd.DataFrame) -> pd.DataFrame:
+def remaining(manifest: Sequence[dict], evaluation: pd.DataFrame, selection: pd.DataFrame | None = None) -> pd.DataFrame:
     """
     The runs left of every row's latest block (a row with no block: a whole block of its size), with estimates.
 
     :param manifest: The started blocks (``results/blocks.json``).
     :param evaluation: The recorded runs (``results/evaluation.csv``).
-    :return: One line per row with runs left (:data:`PLAN_COLUMNS`), cheapest first; ``cpu_s_per_run`` is NaN
-        where no run of the row's env and algorithm is recorded.
+    :param selection: The grid's selection runs (``results/summary.csv``: ``env``, ``algo``, ``steps_per_cpu_s``),
+        pricing the pairs that no block has run yet; ``None``: none.
+    :return: One line per row with runs left (:data:`PLAN_COLUMNS`), cheapest first; ``priced_from`` is
+        ``"blocks"``, ``"selection runs"`` or ``""`` (``cpu_s_per_run`` NaN: no run of the row's env and algorithm).
     """
     done = evaluation[evaluation["status"] == "done"]
-    per_step = (done["cpu_time_s"] / done["env_steps"]).groupby([done["env"], done["algo"]]).median()
+    per_step = (done["cpu_time_s"] / done["env_steps"]).groupby([done["env"], done["algo"]]).median().dropna()
+    selection_per_step = pd.Series(dtype=float)
+    if selection is not None and len(selection):
+        timed = selection.dropna(subset=["steps_per_cpu_s"])
+        selection_per_step = (1.0 / timed["steps_per_cpu_s"]).groupby([timed["env"], timed["algo"]]).median()
     lines = []
     for name, row in ROWS.items():
         started = [entry for entry in manifest if entry["row"] == name]
@@ -55,9 +63,11 @@ def remaining(manifest: Sequence[dict], evaluation: pd.DataFrame) -> pd.DataFram
             block, left = None, row.block_size
         if left == 0:
             continue
-        rate = per_step.get((row.env, row.algo), np.nan)
+        key = (row.env, row.algo)
+        rate, source = (per_step[key], "blocks") if key in per_step.index else (
+            (selection_per_step[key], "selection runs") if key in selection_per_step.index else (np.nan, ""))  # fmt: skip
         per_run = float(rate) * budget(row)
-        lines.append([name, row.env, row.algo, block, left, per_run, per_run * left])
+        lines.append([name, row.env, row.algo, block, left, per_run, per_run * left, source])
     plan = pd.DataFrame(lines, columns=PLAN_COLUMNS)
     return plan.sort_values("cpu_s_left", na_position="last", kind="stable").reset_index(drop=True)
 
@@ -72,8 +82,9 @@ def remaining_markdown(plan: pd.DataFrame, cores: int = 2) -> list[str]:
     out = []
     for line in plan.itertuples():
         block = "no block yet" if pd.isna(line.block) else f"block {int(line.block)}"
+        rough = " (rough: from selection runs, perhaps of an earlier row)" if line.priced_from == "selection runs" else ""
         cost = "no recorded run to estimate from" if np.isnan(line.cpu_s_per_run) else (
-            f"~{line.cpu_s_per_run:,.0f} CPU s per run, ~{line.cpu_s_left:,.0f} in all")  # fmt: skip
+            f"~{line.cpu_s_per_run:,.0f} CPU s per run, ~{line.cpu_s_left:,.0f} in all{rough}")  # fmt: skip
         out.append(f"{line.row} ({line.env} {line.algo}, {block}): {line.runs_left} runs left; {cost}")
     known = plan["cpu_s_left"].sum(skipna=True)
     unknown = int(plan["cpu_s_per_run"].isna().sum())

@@ -276,6 +276,14 @@ def test_plan_counts_the_runs_left_and_prices_them_from_recorded_cpu_time() -> N
     runs += [record("lunar_lander", 2000, 2003, np.nan, np.nan, "not run")]
     runs += [record("lunar_lander", 1000, seed, 500.0, 1.5e6) for seed in range(1000, 1010)]  # an old block prices too
     runs += [record("discrete_maze_masked", 1000, seed, 130.0, 1e5) for seed in range(1000, 1010)]
+    # Selection runs price only the pairs no block has run: MIX has none; Lunar Lander's Return Capping ignores its.
+    selection = pd.DataFrame({"env": ["CappedLunarLander-v0"] * 3, "algo": ["mix_cvar_pg", "mix_cvar_pg", "capped_ppo"],
+                              "steps_per_cpu_s": [1000.0, 3000.0, 1.0]})  # fmt: skip
+    plan = remaining(manifest, pd.DataFrame(runs), selection).set_index("row")
+    mix = plan.loc["lunar_lander_mix"]
+    assert mix["priced_from"] == "selection runs"
+    assert mix["cpu_s_per_run"] == pytest.approx(np.median([1 / 1000.0, 1 / 3000.0]) * budget(ROWS["lunar_lander_mix"]))
+    assert "(rough: from selection runs" in "\n".join(remaining_markdown(plan.reset_index()))
     plan = remaining(manifest, pd.DataFrame(runs)).set_index("row")
 
     assert "discrete_maze_masked" not in plan.index  # its block is finished
@@ -285,7 +293,7 @@ def test_plan_counts_the_runs_left_and_prices_them_from_recorded_cpu_time() -> N
     rate = np.median([300.0, 600.0, 450.0] + [500.0] * 10) / 1.5e6
     assert budget(ROWS["lunar_lander"]) == 1_500_000
     assert lander["cpu_s_per_run"] == pytest.approx(rate * 1.5e6)
-    assert lander["cpu_s_left"] == pytest.approx(7 * rate * 1.5e6)
+    assert lander["cpu_s_left"] == pytest.approx(7 * rate * 1.5e6) and lander["priced_from"] == "blocks"
     # Same env and algorithm, its own budget: the offset line runs 1.1M steps.
     assert budget(ROWS["lunar_lander_offset"]) == 1_100_000
     assert plan.loc["lunar_lander_offset", "cpu_s_per_run"] == pytest.approx(rate * 1.1e6)
