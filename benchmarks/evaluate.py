@@ -247,21 +247,51 @@ def _block_todo(row: EvalRow, entry: dict) -> list[tuple[EvalRow, Run]]:
     return [(row, run) for run in runs if not is_done(run, here) and run.seed not in elsewhere]
 
 
+def _todo(names: Sequence[str], block: int | None, size: int | None, ray: bool) -> tuple[list, dict]:
+    """
+    The runs to do for the rows ``names`` (their blocks started if new), and the recorded source runs of their
+    dependent runs (``start_from``): those not here are trained again, only to give a dependent run its model.
+    """
+    todo: list[tuple[EvalRow, Run]] = []
+    rebuilt: dict[Run, tuple[EvalRow, dict]] = {}
+    for name in names:
+        row = ROWS[name]
+        entry = start_block(row, block, size)
+        source, dependents = row.start_from, _block_todo(row, entry)
+        if source is not None:  # the runs it starts from: the same block of their own row, run first
+            if ray:
+                raise SystemExit(f"{name} starts from {source.name}'s models, which a Ray worker does not have; run it here")
+            source_entry = start_block(source, entry["block"], len(entry["seeds"]))
+            todo += [item for item in _block_todo(source, source_entry) if item not in todo]
+            # A source run recorded elsewhere has no model here: trained again (its record is kept). Every recorded
+            # source is checked against its record before a dependent run starts from its model.
+            recorded = recorded_keys_of(recorded_runs(MANIFEST.parent)[0])
+            for _, run in dependents:
+                key, item = (source.name, source_entry["block"], run.seed), (source, source.run(run.seed))
+                if key in recorded:
+                    rebuilt[item[1]] = (source, source_entry)
+                    if not is_done(item[1], blocks_dir()) and item not in todo:
+                        todo.append(item)
+        todo += dependents
+    return todo, rebuilt
+
+
+def _differs_from_record(source: EvalRow, entry: dict, run: Run) -> bool:
+    """Whether a source run trained again here is not its recorded run; if so its ``done.json`` is set aside, so
+    that ``collect`` keeps the record and no dependent run starts from it."""
+    if evaluation_collect.rebuilt_matches(source, entry, run.seed, blocks_dir(), recorded_runs(MANIFEST.parent)[0]):
+        return False
+    folder = run.directory(blocks_dir())
+    (folder / "done.json").rename(folder / "done.rebuild_differs.json")
+    return True
+
+
 def _run(args: argparse.Namespace) -> int:
     unknown = [name for name in args.rows if name not in ROWS]
     if unknown:
         raise SystemExit(f"unknown rows {unknown}; known: {sorted(ROWS)}")
-    todo: list[tuple[EvalRow, Run]] = []
-    for name in args.rows:
-        row = ROWS[name]
-        entry = start_block(row, args.block, args.size)
-        source = row.start_from
-        if source is not None:  # the runs it starts from: the same block of their own row, run first
-            if args.ray is not None:
-                raise SystemExit(f"{name} starts from {source.name}'s models, which a Ray worker does not have; run it here")
-            todo += [item for item in _block_todo(source, start_block(source, entry["block"], len(entry["seeds"])))
-                     if item not in todo]  # fmt: skip
-        todo += _block_todo(row, entry)
+    todo, rebuilt = _todo(args.rows, args.block, args.size, args.ray is not None)
+    differs: dict[Run, bool] = {}
     # Seed by seed across rows, so that a stopped session leaves every row part-way rather than one row untouched;
     # a run that starts from another waits for the first wave to end.
     todo.sort(key=lambda item: (item[1].start_from is not None, item[1].seed))
@@ -286,6 +316,14 @@ def _run(args: argparse.Namespace) -> int:
         waiting = [(row, run) for row, run in batch if wave and not is_done(run.start_from, blocks_dir())]
         for row, run in waiting:
             print(f"{row.name} seed {run.seed}: not started, the run it starts from is not done here", flush=True)
+        for row, run in [(row, run) for row, run in batch if run.start_from in rebuilt and (row, run) not in waiting]:
+            source = rebuilt[run.start_from][0]
+            if run.start_from not in differs:
+                differs[run.start_from] = _differs_from_record(*rebuilt[run.start_from], run.start_from)
+            if differs[run.start_from]:
+                print(f"{row.name} seed {run.seed}: not started, {source.name}'s seed {run.seed} trained again here "
+                      f"is not its recorded run (other floating point?)", flush=True)  # fmt: skip
+                waiting.append((row, run))
         failures += len(waiting)
         with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
             futures = {pool.submit(run_one, run, blocks_dir(), args.n_timesteps, (), row.zoo_eval_freq): run

@@ -13,13 +13,21 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmarks.evaluation_rows import EXACT_ENVS, ROWS
+from benchmarks.evaluation_rows import EXACT_ENVS, ROWS, EvalRow
 from benchmarks.logs import RunLogs
 from benchmarks.run_grid import is_done
 from benchmarks.stats import ENV_ALPHA
 from benchmarks.summary import analyse_run
 
-__all__ = ["collect", "exact_cvar", "recorded_exact_of", "recorded_keys_of", "type_value"]
+__all__ = [
+    "collect",
+    "exact_cvar",
+    "rebuilt_matches",
+    "recorded_exact_of",
+    "recorded_keys_of",
+    "recorded_same_run",
+    "type_value",
+]
 
 
 def recorded_keys_of(recorded: pd.DataFrame) -> set[tuple[str, int, int]]:
@@ -34,21 +42,19 @@ def _of_run(frame: pd.DataFrame, row: str, block: int, seed: int) -> pd.DataFram
     return frame[(frame["row"] == row) & (frame["block"] == block) & (frame["seed"] == seed)]
 
 
-def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tuple[float, float] | None:
+def recorded_same_run(recorded: pd.DataFrame, base: dict, summary: dict) -> dict | None:
     """
-    The exact CVaRs a recorded ``evaluation.csv`` row already holds for this same run, ``None`` if it holds none.
+    The recorded ``evaluation.csv`` row of this same run, ``None`` if the record holds none.
 
     The same run: the same row, block, seed and frozen YAML (``yaml_hash``), and the same env steps and last-10
-    batch CVaR read from its logs now, so a rerun or a changed row is scored afresh. The exact solve of a betting
-    model takes tens of CPU seconds; reusing it keeps ``collect`` cheap while blocks train.
+    batch CVaR read from its logs now, so a rerun that differs or a changed row is scored afresh. A run rebuilt here
+    to give a dependent run its model (:func:`benchmarks.evaluate.rebuilt_matches`) is the same run.
 
     :param recorded: The recorded ``evaluation.csv`` rows (may be empty).
     :param base: The run's ``row``, ``block``, ``seed`` and ``yaml_hash``.
     :param summary: The run's summary (``env_steps``, ``last10_batch_cvar``) from its logs.
-    :return: ``(exact_cvar_final, exact_cvar_best_model)`` or ``None``.
     """
-    needed = {"row", "block", "seed", "yaml_hash", "env_steps", "last10_batch_cvar", "exact_cvar_final",
-              "exact_cvar_best_model"}  # fmt: skip
+    needed = {"row", "block", "seed", "yaml_hash", "env_steps", "last10_batch_cvar"}
     if recorded.empty or not needed <= set(recorded.columns):
         return None
     same = _of_run(recorded, base["row"], base["block"], base["seed"])
@@ -56,8 +62,47 @@ def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tupl
         if int(old["env_steps"]) == int(summary["env_steps"]) and math.isclose(
             float(old["last10_batch_cvar"]), float(summary["last10_batch_cvar"]), rel_tol=1e-9, abs_tol=1e-9
         ):
-            return float(old["exact_cvar_final"]), float(old["exact_cvar_best_model"])
+            return old.to_dict()
     return None
+
+
+def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tuple[float, float] | None:
+    """
+    The exact CVaRs a recorded ``evaluation.csv`` row already holds for this same run (:func:`recorded_same_run`),
+    ``None`` if it holds none. The exact solve of a betting model takes tens of CPU seconds; reusing it keeps
+    ``collect`` cheap while blocks train.
+
+    :param recorded: The recorded ``evaluation.csv`` rows (may be empty).
+    :param base: The run's ``row``, ``block``, ``seed`` and ``yaml_hash``.
+    :param summary: The run's summary (``env_steps``, ``last10_batch_cvar``) from its logs.
+    :return: ``(exact_cvar_final, exact_cvar_best_model)`` or ``None``.
+    """
+    old = recorded_same_run(recorded, base, summary)
+    if old is None or "exact_cvar_final" not in old or "exact_cvar_best_model" not in old:
+        return None
+    return float(old["exact_cvar_final"]), float(old["exact_cvar_best_model"])
+
+
+def rebuilt_matches(row: EvalRow, entry: dict, seed: int, runs_dir: Path, recorded: pd.DataFrame) -> bool:
+    """
+    Whether a run trained again here, to give a dependent run (``start_from``) its model, is its recorded run: the
+    same env steps and last-10 batch CVaR to the last bit (:func:`recorded_same_run`). A dependent run must start
+    from the model the record describes; on another machine's floating point a rebuild can be another run.
+
+    :param row: The rebuilt run's evaluation row.
+    :param entry: Its block (``results/blocks.json``).
+    :param seed: Its seed.
+    :param runs_dir: Root of the blocks' runs.
+    :param recorded: The recorded ``evaluation.csv`` rows.
+    """
+    run = row.run(seed)
+    if not is_done(run, runs_dir):
+        return False
+    folder = run.directory(runs_dir)
+    done = json.loads((folder / "done.json").read_text())
+    analysed = analyse_run(RunLogs(folder, row.env, row.algo, run.variant, seed, done))
+    base = {"row": row.name, "block": entry["block"], "seed": seed, "yaml_hash": entry["yaml_hash"]}
+    return analysed is not None and recorded_same_run(recorded, base, analysed[0]) is not None
 
 
 def exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float) -> float:
@@ -131,6 +176,9 @@ def collect(
             zoo_dir = logs.zoo_dir
             kwargs = dict(row.env_kwargs)
             reused = recorded_exact_of(recorded_rows, base, summary)
+            same = recorded_same_run(recorded_rows, base, summary)
+            # The CPU time of the run's first training, not of a rebuild of it.
+            cpu_time = done.get("cpu_time_s", math.nan) if same is None else same.get("cpu_time_s", math.nan)
             if reused is None:
                 reused = (exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
                           exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha))  # fmt: skip
@@ -139,7 +187,7 @@ def collect(
                 "last10_batch_cvar": summary["last10_batch_cvar"], "final_batch_cvar": summary["final_batch_cvar"],
                 "success": bool(summary["last10_batch_cvar"] >= row.threshold),
                 "exact_cvar_final": reused[0], "exact_cvar_best_model": reused[1],
-                "optimum": summary["optimum"], "cpu_time_s": done.get("cpu_time_s", math.nan),
+                "optimum": summary["optimum"], "cpu_time_s": cpu_time,
             })  # fmt: skip
             curves.append(
                 curve.assign(row=row.name, block=entry["block"])[["row", "block", "seed", "update", "env_steps", "batch_cvar"]]

@@ -192,6 +192,46 @@ def test_runs_recorded_elsewhere_are_kept_and_not_rerun(tmp_path: Path, monkeypa
     assert sorted(ran) == list(range(1002, 1010))  # the recorded seeds are not run again
 
 
+def test_a_recorded_source_is_trained_again_and_must_be_its_record(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # MIX starts from the same seed's risk-neutral PPO. On a fresh clone that PPO's block is recorded but its models are
+    # not here: they are trained again, and a MIX run starts only from a rebuild that is the recorded run.
+    from benchmarks import evaluation_collect
+
+    mix = evaluate.ROWS["lunar_lander_mix"]
+    source = mix.start_from
+    assert source is not None
+    monkeypatch.setattr(evaluate, "BLOCKS_DIR", tmp_path / "blocks")
+    monkeypatch.setattr(evaluate, "RESULTS_DIR", tmp_path / "results")
+    monkeypatch.setattr(evaluate, "MANIFEST", tmp_path / "results" / "blocks.json")
+    evaluate.start_block(source, None)
+    _evaluation(source.name, [170.0] * 5).assign(env=source.env, algo=source.algo).to_csv(
+        tmp_path / "results" / "evaluation.csv", index=False
+    )
+
+    def finish(run: object) -> None:
+        folder = run.directory(tmp_path / "blocks")  # type: ignore[attr-defined]
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "done.json").write_text(json.dumps({"returncode": 0}))
+
+    finish(source.run(1004))  # trained here before: not trained again, but checked like the others
+    ran: list[tuple[str, int]] = []
+
+    def run_one(run: object, *args: object) -> dict:
+        ran.append(("mix" if run.start_from is not None else "ppo", run.seed))  # type: ignore[attr-defined]
+        finish(run)
+        return {"returncode": 0, "wall_time_s": 0}
+
+    checked: list[int] = []
+    monkeypatch.setattr(evaluate, "run_one", run_one)
+    matches = lambda row, entry, seed, *rest: checked.append(seed) or seed != 1001  # noqa: E731
+    monkeypatch.setattr(evaluation_collect, "rebuilt_matches", matches)
+    assert evaluate.main(["run", "--rows", mix.name, "--workers", "1"]) == 1  # one MIX run could not start
+    assert ran == [("ppo", 1000), ("ppo", 1001), ("ppo", 1002), ("ppo", 1003)] + [("mix", s) for s in (1000, 1002, 1003, 1004)]
+    assert sorted(checked) == list(range(1000, 1005))
+    folder = source.run(1001).directory(tmp_path / "blocks")
+    assert (folder / "done.rebuild_differs.json").exists() and not (folder / "done.json").exists()  # the record stays
+
+
 @pytest.mark.parametrize("algo", ["ppo_mask", "maskable_cvar_pg"])
 def test_exact_cvar_scores_the_baselines_saved_models_too(tmp_path: Path, algo: str) -> None:
     # The vehicle's baseline lines (issue 28) are scored exactly like Return Capping's.
@@ -252,9 +292,11 @@ def test_collect_reuses_a_recorded_exact_cvar_and_solves_a_changed_run(
     monkeypatch.setattr(evaluation_collect, "exact_cvar", lambda *args: solved.append(args[2].name) or 1.5)
     recorded = pd.DataFrame({"row": row.name, "block": 1000, "seed": [1000, 1001], "yaml_hash": "abc",
                              "env_steps": 1000, "last10_batch_cvar": [4.07, 3.0], "status": "done",
-                             "exact_cvar_final": [4.5, 2.5], "exact_cvar_best_model": [4.6, 2.6]})  # fmt: skip
+                             "exact_cvar_final": [4.5, 2.5], "exact_cvar_best_model": [4.6, 2.6],
+                             "cpu_time_s": [7.0, 8.0]})  # fmt: skip
     evaluation, _ = evaluation_collect.collect([entry], tmp_path, (recorded, pd.DataFrame()))
     assert list(evaluation["exact_cvar_final"]) == [4.5, 1.5] and list(evaluation["exact_cvar_best_model"]) == [4.6, 1.5]
+    assert list(evaluation["cpu_time_s"]) == [7.0, 1.0]  # the same run keeps its first training's CPU time
     assert len(solved) == 2  # seed 1001's logs differ from its recorded row: both of its models solved, seed 1000's none
     solved.clear()
     evaluation_collect.collect([{**entry, "yaml_hash": "new"}], tmp_path, (recorded, pd.DataFrame()))
