@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -30,9 +32,13 @@ REFERENCE_CODE_KWARGS: dict[str, Any] = {"penalty_steps": 32, "guard_prob": 0.05
 
 # Actions 0..3: the four unit moves in (i, j), in the order the spec lists them.
 _MOVES = np.array([(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)])
+# The same moves as Python floats: the env's arithmetic is done on scalars (a numpy call per 2-vector costs more than
+# the arithmetic), in the same order and in the same float64 as the array expressions it replaced, so every step's
+# result is identical to the last bit.
+_MOVE_PAIRS: tuple[tuple[float, float], ...] = tuple((float(i), float(j)) for i, j in _MOVES)
 
 
-def round_position(position: np.ndarray) -> tuple[int, int]:
+def round_position(position: Sequence[float] | np.ndarray) -> tuple[int, int]:
     """
     The grid cell a continuous position belongs to: ``floor(x + 0.5)`` per coordinate.
 
@@ -42,8 +48,13 @@ def round_position(position: np.ndarray) -> tuple[int, int]:
     :param position: A continuous ``(i, j)`` position.
     :return: The ``(i, j)`` cell.
     """
-    i, j = np.floor(np.asarray(position, dtype=np.float64) + 0.5).astype(int)
-    return int(i), int(j)
+    i, j = position
+    return math.floor(float(i) + 0.5), math.floor(float(j) + 0.5)
+
+
+def _clip(x: float, high: float) -> float:
+    """``np.clip(x, 0.0, high)`` on a Python float."""
+    return min(max(x, 0.0), high)
 
 
 class GuardedMazeEnv(TextImageRenderEnv):
@@ -122,6 +133,8 @@ class GuardedMazeEnv(TextImageRenderEnv):
 
         self.walls = np.array([[c == "#" for c in row] for row in GUARDED_MAZE_MAP], dtype=bool)
         self.size = self.walls.shape[0]
+        self._wall_rows = tuple(tuple(bool(w) for w in row) for row in self.walls)
+        self._top = float(self.size - 1)
         self.action_space = spaces.Discrete(len(_MOVES))
         self.observation_space = spaces.Box(low=0.0, high=1.0, shape=(self.size * self.size,), dtype=np.float32)
 
@@ -136,7 +149,14 @@ class GuardedMazeEnv(TextImageRenderEnv):
         :return: Whether its rounded cell is a wall.
         """
         i, j = round_position(position)
-        return bool(self.walls[i, j])
+        return self._wall_rows[i][j]
+
+    def _rejected(self, si: float, sj: float, ti: float, tj: float) -> bool:
+        """:meth:`move_rejected` on scalar coordinates."""
+        walls = self._wall_rows
+        if walls[math.floor(ti + 0.5)][math.floor(tj + 0.5)]:
+            return True
+        return walls[math.floor((si + ti) / 2.0 + 0.5)][math.floor((sj + tj) / 2.0 + 0.5)]
 
     def move_rejected(self, start: np.ndarray, target: np.ndarray) -> bool:
         """
@@ -147,8 +167,8 @@ class GuardedMazeEnv(TextImageRenderEnv):
         :param target: Position after the move (noise included, already clipped).
         :return: Whether the agent stays at ``start``.
         """
-        midpoint = (np.asarray(start) + np.asarray(target)) / 2.0
-        return self.is_wall(target) or self.is_wall(midpoint)
+        (si, sj), (ti, tj) = start, target
+        return self._rejected(float(si), float(sj), float(ti), float(tj))
 
     def soft_one_hot(self, position: np.ndarray) -> np.ndarray:
         """
@@ -157,17 +177,17 @@ class GuardedMazeEnv(TextImageRenderEnv):
         :param position: A continuous position inside ``[0, 7]²``.
         :return: 64 non-negative weights that sum to 1 and whose weighted mean of grid points is ``position``.
         """
-        position = np.clip(np.asarray(position, dtype=np.float64), 0.0, self.size - 1)
+        x, y = (_clip(float(value), self._top) for value in position)
         # The lower corner is clipped to size-2 so that a coordinate of exactly 7 puts weight 1 on the upper point.
-        low = np.minimum(np.floor(position).astype(int), self.size - 2)
-        frac = position - low
-        weights = np.zeros((self.size, self.size), dtype=np.float64)
-        for di in (0, 1):
-            for dj in (0, 1):
-                wi = frac[0] if di else 1.0 - frac[0]
-                wj = frac[1] if dj else 1.0 - frac[1]
-                weights[low[0] + di, low[1] + dj] += wi * wj
-        return weights.reshape(-1).astype(np.float32)
+        li, lj = min(math.floor(x), self.size - 2), min(math.floor(y), self.size - 2)
+        fi, fj = x - li, y - lj
+        weights = np.zeros(self.size * self.size, dtype=np.float32)  # float64 products, rounded once to float32
+        corner = self.size * li + lj
+        weights[corner] = 0.0 + (1.0 - fi) * (1.0 - fj)
+        weights[corner + 1] = 0.0 + (1.0 - fi) * fj
+        weights[corner + self.size] = 0.0 + fi * (1.0 - fj)
+        weights[corner + self.size + 1] = 0.0 + fi * fj
+        return weights
 
     def action_masks(self) -> np.ndarray:
         """
@@ -179,10 +199,9 @@ class GuardedMazeEnv(TextImageRenderEnv):
 
         :return: Boolean array of shape ``(4,)``, ``True`` where the action is allowed.
         """
-        return np.array([not self.move_rejected(self.position, self._clip(self.position + move)) for move in _MOVES])
-
-    def _clip(self, position: np.ndarray) -> np.ndarray:
-        return np.clip(position, 0.0, self.size - 1)
+        si, sj = float(self.position[0]), float(self.position[1])
+        top = self._top
+        return np.array([not self._rejected(si, sj, _clip(si + di, top), _clip(sj + dj, top)) for di, dj in _MOVE_PAIRS])
 
     def _obs(self) -> np.ndarray:
         return self.soft_one_hot(self.position)
@@ -212,16 +231,20 @@ class GuardedMazeEnv(TextImageRenderEnv):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         action = int(action)
-        if not self.action_space.contains(action):
+        if not 0 <= action < len(_MOVES):
             raise ValueError(f"action must be in 0..{len(_MOVES) - 1}, got {action}")
         start = self.position
-        target = self._clip(start + _MOVES[action] + self.np_random.normal(0.0, self.noise_std, size=2))
-        moved = not self.move_rejected(start, target)
+        noise = self.np_random.normal(0.0, self.noise_std, size=2)
+        si, sj = float(start[0]), float(start[1])
+        di, dj = _MOVE_PAIRS[action]
+        ti, tj = _clip(si + di + float(noise[0]), self._top), _clip(sj + dj + float(noise[1]), self._top)
+        moved = not self._rejected(si, sj, ti, tj)
         if moved:
-            self.position = target
+            self.position = np.array([ti, tj])
         self.t += 1
 
-        reached_goal = round_position(self.position) == self.goal
+        cell = round_position(self.position)
+        reached_goal = cell == self.goal
         if reached_goal:
             reward = self.goal_reward
         elif self.penalty_steps is None or self.t <= self.penalty_steps:
@@ -230,9 +253,7 @@ class GuardedMazeEnv(TextImageRenderEnv):
             reward = 0.0
 
         # A rejected move never travelled, so only an accepted move's midpoint can touch the guard.
-        on_guard = round_position(self.position) == self.guard or (
-            moved and round_position((start + target) / 2.0) == self.guard
-        )
+        on_guard = cell == self.guard or (moved and round_position(((si + ti) / 2.0, (sj + tj) / 2.0)) == self.guard)
         guard_cost = 0.0
         if on_guard and self.guard_present and not self.guard_charged:
             guard_cost = self._guard_cost()

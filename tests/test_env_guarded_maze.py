@@ -257,6 +257,51 @@ def test_soft_one_hot_sums_to_one_and_reproduces_the_position() -> None:
     np.testing.assert_array_equal(core.soft_one_hot(np.array([1.0, 1.0])), np.eye(64, dtype=np.float32)[8 + 1])
 
 
+def _array_soft_one_hot(position: np.ndarray) -> np.ndarray:
+    """The bilinear weights written with numpy arrays, independently of the env's scalar code."""
+    position = np.clip(position, 0.0, 7.0)
+    low = np.minimum(np.floor(position).astype(int), 6)
+    frac = position - low
+    weights = np.zeros((8, 8))
+    weights[low[0], low[1]] += (1.0 - frac[0]) * (1.0 - frac[1])
+    weights[low[0], low[1] + 1] += (1.0 - frac[0]) * frac[1]
+    weights[low[0] + 1, low[1]] += frac[0] * (1.0 - frac[1])
+    weights[low[0] + 1, low[1] + 1] += frac[0] * frac[1]
+    return weights.reshape(-1).astype(np.float32)
+
+
+def test_scalar_step_arithmetic_matches_the_array_formulas_to_the_last_bit() -> None:
+    # The env computes on Python floats for speed; the same float64 operations on numpy arrays must give the same bits.
+    env = GuardedMazeEnv(noise_std=0.45)
+    walls = np.array([[c == "#" for c in row] for row in GUARDED_MAZE_MAP])
+
+    def cell(x: np.ndarray) -> tuple[int, int]:
+        i, j = np.floor(x + 0.5).astype(int)
+        return int(i), int(j)
+
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        start = env.position.copy()
+        np.testing.assert_array_equal(obs, _array_soft_one_hot(start))
+        targets = [np.clip(start + move, 0.0, 7.0) for move in np.array(list(MOVES.values()), dtype=np.float64)]
+        masks = [not (walls[cell(target)] or walls[cell((start + target) / 2.0)]) for target in targets]
+        assert list(env.action_masks()) == masks
+        before = env.np_random.bit_generator.state
+        action = int(rng.integers(4))
+        obs, _, terminated, _, info = env.step(action)
+        after = env.np_random.bit_generator.state
+        env.np_random.bit_generator.state = before  # the step's noise, drawn again
+        noise = env.np_random.normal(0.0, 0.45, size=2)
+        env.np_random.bit_generator.state = after
+        target = np.clip(start + np.array(MOVES[action], dtype=np.float64) + noise, 0.0, 7.0)
+        rejected = walls[cell(target)] or walls[cell((start + target) / 2.0)]
+        assert info["moved"] is (not rejected)
+        np.testing.assert_array_equal(env.position, start if rejected else target)
+        if terminated:
+            obs, _ = env.reset()
+
+
 def test_observation_is_position_weights_then_scaled_running_return() -> None:
     env = gym.make(ENV_ID)
     obs, _ = env.reset(seed=1, options={"guard_present": True})
