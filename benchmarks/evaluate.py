@@ -253,7 +253,7 @@ def _todo(names: Sequence[str], block: int | None, size: int | None, ray: bool) 
     dependent runs (``start_from``): those not here are trained again, only to give a dependent run its model.
     """
     todo: list[tuple[EvalRow, Run]] = []
-    rebuilt: dict[Run, tuple[EvalRow, dict]] = {}
+    recorded_sources: dict[Run, tuple[EvalRow, dict]] = {}
     for name in names:
         row = ROWS[name]
         entry = start_block(row, block, size)
@@ -269,11 +269,11 @@ def _todo(names: Sequence[str], block: int | None, size: int | None, ray: bool) 
             for _, run in dependents:
                 key, item = (source.name, source_entry["block"], run.seed), (source, source.run(run.seed))
                 if key in recorded:
-                    rebuilt[item[1]] = (source, source_entry)
+                    recorded_sources[item[1]] = (source, source_entry)
                     if not is_done(item[1], blocks_dir()) and item not in todo:
                         todo.append(item)
         todo += dependents
-    return todo, rebuilt
+    return todo, recorded_sources
 
 
 def _differs_from_record(source: EvalRow, entry: dict, run: Run) -> bool:
@@ -290,7 +290,7 @@ def _run(args: argparse.Namespace) -> int:
     unknown = [name for name in args.rows if name not in ROWS]
     if unknown:
         raise SystemExit(f"unknown rows {unknown}; known: {sorted(ROWS)}")
-    todo, rebuilt = _todo(args.rows, args.block, args.size, args.ray is not None)
+    todo, recorded_sources = _todo(args.rows, args.block, args.size, args.ray is not None)
     differs: dict[Run, bool] = {}
     # Seed by seed across rows, so that a stopped session leaves every row part-way rather than one row untouched;
     # a run that starts from another waits for the first wave to end.
@@ -316,10 +316,11 @@ def _run(args: argparse.Namespace) -> int:
         waiting = [(row, run) for row, run in batch if wave and not is_done(run.start_from, blocks_dir())]
         for row, run in waiting:
             print(f"{row.name} seed {run.seed}: not started, the run it starts from is not done here", flush=True)
-        for row, run in [(row, run) for row, run in batch if run.start_from in rebuilt and (row, run) not in waiting]:
-            source = rebuilt[run.start_from][0]
+        checked = [(row, run) for row, run in batch if run.start_from in recorded_sources and (row, run) not in waiting]
+        for row, run in checked:
+            source, source_entry = recorded_sources[run.start_from]
             if run.start_from not in differs:
-                differs[run.start_from] = _differs_from_record(*rebuilt[run.start_from], run.start_from)
+                differs[run.start_from] = _differs_from_record(source, source_entry, run.start_from)
             if differs[run.start_from]:
                 print(f"{row.name} seed {run.seed}: not started, {source.name}'s seed {run.seed} trained again here "
                       f"is not its recorded run (other floating point?)", flush=True)  # fmt: skip

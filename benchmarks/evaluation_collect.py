@@ -48,7 +48,7 @@ def recorded_same_run(recorded: pd.DataFrame, base: dict, summary: dict) -> dict
 
     The same run: the same row, block, seed and frozen YAML (``yaml_hash``), and the same env steps and last-10
     batch CVaR read from its logs now, so a rerun that differs or a changed row is scored afresh. A run rebuilt here
-    to give a dependent run its model (:func:`benchmarks.evaluate.rebuilt_matches`) is the same run.
+    to give a dependent run its model (:func:`rebuilt_matches`) is the same run.
 
     :param recorded: The recorded ``evaluation.csv`` rows (may be empty).
     :param base: The run's ``row``, ``block``, ``seed`` and ``yaml_hash``.
