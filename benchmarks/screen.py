@@ -125,6 +125,11 @@ ARMS: dict[str, Arm] = _arms(*(
     # for both; this arm checks the paper guard under it before the shared row can take it.
     Arm("lr_linear_maze_paper", "maze_paper_guard_masked", "lr_linear_maze_reference's change at the paper's guard: "
         "the shared YAML row takes it only if this guard does not lose by it", _LR_LINEAR),
+    # The twenty-first session's: a cap step not tried on the unmasked discrete maze since its row took Adam eps 1e-5
+    # (eta 1 had one of 2 seeds collapse to -100 under PyTorch's 1e-8, like the late losses that eps fixed).
+    Arm("eta_1_nomask", "discrete_maze", "cap_eta 1 (the row's 0.2; the continuous maze rows' step): the cap is each "
+        "batch's own VaR, as the guard-route commitment on the continuous maze's paper guard went with it",
+        ("cap_eta:1.0",)),
 ))  # fmt: skip
 
 
