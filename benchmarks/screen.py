@@ -130,6 +130,11 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("eta_1_nomask", "discrete_maze", "cap_eta 1 (the row's 0.2; the continuous maze rows' step): the cap is each "
         "batch's own VaR, as the guard-route commitment on the continuous maze's paper guard went with it",
         ("cap_eta:1.0",)),
+    # Also the twenty-first session's: on the paper guard, the higher the cap is held early (the minimum-cap blocks:
+    # -3.7 0/6, -54 3/6, -151 7/10 guard-avoiding), the more runs commit to the guard route; the row's cap starts at 0.
+    Arm("cap_from_min_paper", "maze_paper_guard_masked", "the cap starts at the minimum cap (-151) and moves by eta 1 "
+        "both ways (the row starts it at 0 and steps down by halves): a low cap while the routes are being learnt",
+        ("initial_cap:None", "cap_eta_down:None")),
 ))  # fmt: skip
 
 
