@@ -17,7 +17,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pandas as pd
@@ -26,10 +26,11 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.evaluate import FIRST_BLOCK, ROWS
+from benchmarks.grid_run import Run, yaml_rows
 from benchmarks.run_grid import REPO_ROOT, is_done, run_one
 from benchmarks.summary import collect as collect_runs
 
-__all__ = ["ARMS", "Arm", "collect", "main"]
+__all__ = ["ARMS", "Arm", "WarmStart", "collect", "main"]
 
 SCREEN_DIR = REPO_ROOT / "benchmarks" / "screen"
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
@@ -45,6 +46,36 @@ _LR_LINEAR = ("learning_rate:'lin_1e-3'",)
 
 
 @dataclass(frozen=True)
+class WarmStart:
+    """
+    A first training stage under another algorithm, whose final model an arm's runs continue (RL Zoo's ``-i``) for
+    the rest of the row's budget: the two stages together take the row's ``n_timesteps``.
+
+    :param algo: RL Zoo algorithm of the first stage (its YAML row for the same env).
+    :param n_timesteps: Env steps of the first stage.
+    :param params: RL Zoo ``-params`` items of the first stage (e.g. the second stage's ``policy_kwargs``, which a
+        model loaded with ``-i`` must match).
+    """
+
+    algo: str
+    n_timesteps: int
+    params: tuple[str, ...] = ()
+
+    def runs(self, run: Run) -> tuple[Run, Run]:
+        """
+        The first stage's run and the continued one, for one run of the row.
+
+        :param run: The row's run of a seed.
+        :raises ValueError: If the first stage takes the row's whole budget.
+        """
+        budget = run.n_timesteps or int(float(yaml_rows(run.algo)[run.env]["n_timesteps"]))
+        if not 0 < self.n_timesteps < budget:
+            raise ValueError(f"WarmStart n_timesteps must be in (0, {budget}) for {run.env}, got {self.n_timesteps}")
+        source = Run(run.env, self.algo, run.seed, None, run.env_kwargs, self.n_timesteps)
+        return source, replace(run, n_timesteps=budget - self.n_timesteps, start_from=source)
+
+
+@dataclass(frozen=True)
 class Arm:
     """
     A candidate setting of one evaluation row.
@@ -53,12 +84,23 @@ class Arm:
     :param row: The evaluation row it modifies (``benchmarks.evaluate.ROWS``).
     :param purpose: One line: what it changes and why.
     :param params: RL Zoo ``-params key:value`` items added to the row.
+    :param warm_start: A first stage under another algorithm that the row's algorithm continues (``None``: none).
     """
 
     name: str
     row: str
     purpose: str
     params: tuple[str, ...]
+    warm_start: WarmStart | None = None
+
+    def runs(self, seed: int) -> tuple[Run | None, Run]:
+        """
+        The arm's run of a seed and the first-stage run it continues (``None`` without :attr:`warm_start`).
+
+        :param seed: The seed.
+        """
+        run = ROWS[self.row].run(seed)
+        return (None, run) if self.warm_start is None else self.warm_start.runs(run)
 
 
 def _arms(*arms: Arm) -> dict[str, Arm]:
@@ -135,6 +177,11 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("cap_from_min_paper", "maze_paper_guard_masked", "the cap starts at the minimum cap (-151) and moves by eta 1 "
         "both ways (the row starts it at 0 and steps down by halves): a low cap while the routes are being learnt",
         ("initial_cap:None", "cap_eta_down:None")),
+    # Also the twenty-first session's: CVaR-PPO's unmasked selection runs never sat on the guard route (their batch CVaR
+    # went from the -100 of timeouts straight to the safe route's -4), where Return Capping's commit by ~20k steps.
+    Arm("cvar_ppo_50k_nomask", "discrete_maze", "the row's first 50k steps trained by CVaR-PPO (its row, with this "
+        "row's policy_kwargs), then Return Capping for the other 50k", (),
+        WarmStart("cvar_ppo", 50_000, (_adam("1e-5"),))),
 ))  # fmt: skip
 
 
@@ -152,11 +199,18 @@ def run(arm: Arm, seeds: Sequence[int], workers: int = 2, screen_dir: Path | Non
     if any(seed >= FIRST_BLOCK or seed < 0 for seed in seeds):
         raise ValueError(f"screens use selection seeds in [0, {FIRST_BLOCK}); got {list(seeds)}")
     root = (SCREEN_DIR if screen_dir is None else screen_dir) / arm.name
-    todo = [ROWS[arm.row].run(seed) for seed in seeds]
-    todo = [item for item in todo if not is_done(item, root)]
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        records = list(pool.map(lambda item: run_one(item, root, None, arm.params), todo))
-    return sum(record.get("returncode") not in (0, None) for record in records)
+    pairs = [arm.runs(seed) for seed in seeds]
+    # First stages first (a continued run needs its source's final model), each with its own params.
+    stages = [(source, arm.warm_start.params) for source, _ in pairs if source is not None and arm.warm_start]
+    stages += [(run, arm.params) for _, run in pairs]
+    failures = 0
+    for wave in (stages[: len(stages) - len(pairs)], stages[len(stages) - len(pairs) :]):
+        todo = [(item, params) for item, params in wave if not is_done(item, root)]
+        todo = [(item, params) for item, params in todo if item.start_from is None or is_done(item.start_from, root)]
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            records = list(pool.map(lambda job: run_one(job[0], root, None, job[1]), todo))
+        failures += sum(record.get("returncode") not in (0, None) for record in records)
+    return failures
 
 
 def collect(

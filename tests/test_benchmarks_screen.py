@@ -19,6 +19,27 @@ def test_screens_refuse_evaluation_seeds(tmp_path: Path) -> None:
         screen.run(screen.ARMS["ff_eps_nomask"], [999, 1000], screen_dir=tmp_path)
 
 
+def test_a_warm_started_arm_continues_its_first_stage_for_the_rest_of_the_budget(tmp_path: Path) -> None:
+    arm = screen.ARMS["cvar_ppo_50k_nomask"]
+    source, run = arm.runs(301)
+    assert (source.algo, source.seed, source.n_timesteps, source.start_from) == ("cvar_ppo", 301, 50_000, None)
+    assert (run.algo, run.n_timesteps, run.start_from) == ("capped_ppo", 50_000, source)  # the row's 1e5 in all
+    assert run.variant == "offset_cvar_ppo_50000_steps_50000"
+    # The continued run loads the first stage's final model; the first stage takes the second's policy_kwargs.
+    model = source.directory(tmp_path) / "cvar_ppo" / f"{source.env}_1" / f"{source.env}.zip"
+    model.parent.mkdir(parents=True)
+    model.touch()
+    command = run.command(tmp_path)
+    assert command[command.index("-i") + 1].endswith(f"{source.env}_1/{source.env}.zip")
+    assert command[command.index("-n") + 1] == "50000"
+    first = source.command(tmp_path, extra_params=arm.warm_start.params)
+    assert command[command.index("-n") + 1] == first[first.index("-n") + 1]
+    assert any("eps=1e-5" in item for item in first[first.index("-params") + 1 :])
+    assert screen.ARMS["ff_eps_nomask"].runs(301)[0] is None
+    with pytest.raises(ValueError, match=r"WarmStart n_timesteps must be in \(0, 100000\)"):
+        screen.WarmStart("cvar_ppo", 100_000).runs(screen.ROWS["discrete_maze"].run(301))
+
+
 def test_collect_keeps_the_committed_record_of_runs_made_elsewhere(tmp_path: Path) -> None:
     # Two arms committed in ARMS order; no run folder is here: the record comes back unchanged.
     old = pd.concat([_screens("ff_eps", [300, 301], -4.0), _screens("ff_eps_nomask", [300], -38.0)], ignore_index=True)
