@@ -126,6 +126,10 @@ _LUNAR = EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">
 #: (Section 6); Return Capping (offset) continues it, MIX mixes it in.
 _LANDER_PPO_400K = EvalRow("lunar_lander_ppo_400k", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
                            n_timesteps=400_000, block_size=FIGURE_BLOCK_SIZE)  # fmt: skip
+#: CVaR-PPO for the first half of the unmasked discrete maze's budget, which Return Capping continues (RL Zoo ``-i``):
+#: CVaR-PPO does not commit to the guard route early, where Return Capping from scratch often does (study_findings.md).
+_DISCRETE_CVAR_PPO_50K = EvalRow("discrete_maze_cvar_ppo_50k", "CappedGuardedMazeDiscrete-v0", "cvar_ppo", -4.4,
+                                 _WITHIN_4, FIGURE_LINE, n_timesteps=50_000)  # fmt: skip
 #: The paper's seeds where it states them: 8 on the autonomous vehicle, 6 on the continuous maze (appendix).
 _PAPER_SEEDS = {"CappedAutonomousVehicle-v0": 8, "CappedGuardedMaze-v0": 6}
 _BASELINES = (("cvar_ppo", "cvar_ppo"), ("cvar_pg", "cvar_pg"), ("ppo", "ppo"))
@@ -136,6 +140,8 @@ _MASKED_BASELINES = (("cvar_ppo", "maskable_cvar_ppo"), ("cvar_pg", "maskable_cv
 ROWS: dict[str, EvalRow] = _rows(
     _DISCRETE,
     EvalRow("discrete_maze", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10", min_fraction=0.8),
+    EvalRow("discrete_maze_from_cvar_ppo", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10",
+            min_fraction=0.8, n_timesteps=50_000, start_from=_DISCRETE_CVAR_PPO_50K, x_offset=50_000),
     _VEHICLE,
     EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
             "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
@@ -160,6 +166,7 @@ ROWS: dict[str, EvalRow] = _rows(
     *_lines(_MAZE, _PAPER_SEEDS[_MAZE.env], *_MASKED_BASELINES[1:]),
     *_lines(_DISCRETE, FIGURE_BLOCK_SIZE, *_MASKED_BASELINES),
     _LANDER_PPO_400K,
+    _DISCRETE_CVAR_PPO_50K,
     EvalRow("lunar_lander_offset", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
             n_timesteps=1_100_000, start_from=_LANDER_PPO_400K, x_offset=400_000, block_size=FIGURE_BLOCK_SIZE),
     EvalRow("lunar_lander_mix", "CappedLunarLander-v0", "mix_cvar_pg", 200.0, ">= 200", FIGURE_LINE, _LANDER,

@@ -76,7 +76,9 @@ CappedGuardedMazeDiscrete-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
+  # Adam's eps 1e-5 as in capped_ppo.yml's row, so that Return Capping can continue this row's model (RL Zoo -i;
+  # SB3 loads a model only with the policy_kwargs it was saved with): benchmarks/evaluation.md.
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True, eps=1e-5))"
   cvar_alpha: 0.2
   # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
   # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
