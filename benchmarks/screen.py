@@ -182,6 +182,9 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("cvar_ppo_50k_nomask", "discrete_maze", "the row's first 50k steps trained by CVaR-PPO (its row, with this "
         "row's policy_kwargs), then Return Capping for the other 50k", (),
         WarmStart("cvar_ppo", 50_000, (_adam("1e-5"),))),
+    Arm("cvar_ppo_400k_paper", "maze_paper_guard_masked", "cvar_ppo_50k_nomask's pipeline on the paper guard: masked "
+        "CVaR-PPO (its row) for the first 400k steps, then the row for the other 600k", (),
+        WarmStart("maskable_cvar_ppo", 400_000)),
 ))  # fmt: skip
 
 
