@@ -236,9 +236,12 @@ def collect(
         if summary.empty:
             continue
         threshold = ROWS[arm.row].threshold
-        summary = summary[summary["algo"] == ROWS[arm.row].algo]
+        # The row's runs, and a warm-started arm's first stages (their own algorithm, told apart by ``algo``).
+        algos = {ROWS[arm.row].algo} | ({arm.warm_start.algo} if arm.warm_start is not None else set())
+        summary = summary[summary["algo"].isin(algos)]
         summaries.append(summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= threshold))
-        curves.append(curve.assign(arm=arm.name)[["arm", "seed", "update", "env_steps", "batch_cvar"]])
+        curve = curve[curve["algo"].isin(algos)] if "algo" in curve.columns else curve
+        curves.append(curve.assign(arm=arm.name)[["arm", "algo", "seed", "update", "env_steps", "batch_cvar"]])
     columns = ["arm", "row", "env", "algo", "variant", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar"]
     fresh = pd.concat(summaries)[[*columns, "success"]] if summaries else pd.DataFrame(columns=[*columns, "success"])
     fresh_curves = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
@@ -258,7 +261,12 @@ def collect(
         return pd.concat([frame for frame in frames if not frame.empty], ignore_index=True)
 
     summary = in_order(joined(old[keep], fresh), ["seed"])
-    return summary, in_order(joined(old_curves[keep_curves], fresh_curves), ["seed", "update"])
+    curves = joined(old_curves[keep_curves], fresh_curves)
+    if not curves.empty:  # curves recorded before the column: the arm's row's algorithm
+        row_algo = curves["arm"].map(lambda name: ROWS[ARMS[name].row].algo if name in ARMS else None)
+        curves["algo"] = curves["algo"].fillna(row_algo) if "algo" in curves.columns else row_algo
+        curves = curves[["arm", "algo", *[c for c in curves.columns if c not in ("arm", "algo")]]]
+    return summary, in_order(curves, ["algo", "seed", "update"])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -281,9 +289,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary, curves = collect(recorded=tuple(pd.read_csv(p) if p.is_file() else pd.DataFrame() for p in paths))
     summary.to_csv(RESULTS_DIR / "screens.csv", index=False)
     curves.to_csv(RESULTS_DIR / "screen_curves.csv", index=False, float_format="%.4f")
-    for (arm, row), group in summary.groupby(["arm", "row"], sort=False):
+    for (arm, row, algo), group in summary.groupby(["arm", "row", "algo"], sort=False):
         values = " ".join(f"{v:.1f}" for v in group["last10_batch_cvar"])
-        print(f"{arm} ({row}): {int(group['success'].sum())}/{len(group)} -- {values}")
+        stage = "" if algo == ROWS[row].algo else f", first stage {algo}"
+        print(f"{arm} ({row}{stage}): {int(group['success'].sum())}/{len(group)} -- {values}")
     return 0
 
 

@@ -47,6 +47,9 @@ def test_collect_keeps_the_committed_record_of_runs_made_elsewhere(tmp_path: Pat
                            "env_steps": 1000, "batch_cvar": [-9.0, -8.0, -40.0]})  # fmt: skip
     summary, kept = screen.collect(tmp_path, recorded=(old, curves))
     pd.testing.assert_frame_equal(summary, old)
-    pd.testing.assert_frame_equal(kept, curves)
+    # Curves recorded before they named their algorithm get their arm's row's (the masked and the unmasked row's).
+    algos = ["maskable_capped_ppo", "maskable_capped_ppo", "capped_ppo"]
+    pd.testing.assert_frame_equal(kept, curves.assign(algo=algos)[["arm", "algo", "seed", "update", "env_steps",
+                                                                     "batch_cvar"]])  # fmt: skip
     # Without the record, nothing: the folders alone are not the record.
     assert screen.collect(tmp_path)[0].empty
