@@ -26,7 +26,9 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.evaluate import FIRST_BLOCK, ROWS
-from benchmarks.grid_run import Run, yaml_rows
+from benchmarks.evaluation_plan import budget
+from benchmarks.evaluation_rows import EvalRow
+from benchmarks.grid_run import Run
 from benchmarks.run_grid import REPO_ROOT, is_done, run_one
 from benchmarks.summary import collect as collect_runs
 
@@ -61,18 +63,20 @@ class WarmStart:
     n_timesteps: int
     params: tuple[str, ...] = ()
 
-    def runs(self, run: Run) -> tuple[Run, Run]:
+    def runs(self, row: EvalRow, seed: int) -> tuple[Run, Run]:
         """
-        The first stage's run and the continued one, for one run of the row.
+        The first stage's run and the continued one, for the row's run of a seed.
 
-        :param run: The row's run of a seed.
+        :param row: The evaluation row the arm modifies.
+        :param seed: The seed.
         :raises ValueError: If the first stage takes the row's whole budget.
         """
-        budget = run.n_timesteps or int(float(yaml_rows(run.algo)[run.env]["n_timesteps"]))
-        if not 0 < self.n_timesteps < budget:
-            raise ValueError(f"WarmStart n_timesteps must be in (0, {budget}) for {run.env}, got {self.n_timesteps}")
-        source = Run(run.env, self.algo, run.seed, None, run.env_kwargs, self.n_timesteps)
-        return source, replace(run, n_timesteps=budget - self.n_timesteps, start_from=source)
+        total = budget(row)
+        if not 0 < self.n_timesteps < total:
+            raise ValueError(f"WarmStart n_timesteps must be in (0, {total}) for {row.env}, got {self.n_timesteps}")
+        run = row.run(seed)
+        source = Run(run.env, self.algo, seed, None, run.env_kwargs, self.n_timesteps)
+        return source, replace(run, n_timesteps=total - self.n_timesteps, start_from=source)
 
 
 @dataclass(frozen=True)
@@ -99,8 +103,8 @@ class Arm:
 
         :param seed: The seed.
         """
-        run = ROWS[self.row].run(seed)
-        return (None, run) if self.warm_start is None else self.warm_start.runs(run)
+        row = ROWS[self.row]
+        return (None, row.run(seed)) if self.warm_start is None else self.warm_start.runs(row, seed)
 
 
 def _arms(*arms: Arm) -> dict[str, Arm]:
@@ -204,10 +208,9 @@ def run(arm: Arm, seeds: Sequence[int], workers: int = 2, screen_dir: Path | Non
     root = (SCREEN_DIR if screen_dir is None else screen_dir) / arm.name
     pairs = [arm.runs(seed) for seed in seeds]
     # First stages first (a continued run needs its source's final model), each with its own params.
-    stages = [(source, arm.warm_start.params) for source, _ in pairs if source is not None and arm.warm_start]
-    stages += [(run, arm.params) for _, run in pairs]
+    first = [(source, arm.warm_start.params) for source, _ in pairs if source is not None and arm.warm_start]
     failures = 0
-    for wave in (stages[: len(stages) - len(pairs)], stages[len(stages) - len(pairs) :]):
+    for wave in (first, [(run, arm.params) for _, run in pairs]):
         todo = [(item, params) for item, params in wave if not is_done(item, root)]
         todo = [(item, params) for item, params in todo if item.start_from is None or is_done(item.start_from, root)]
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
