@@ -130,6 +130,10 @@ _LANDER_PPO_400K = EvalRow("lunar_lander_ppo_400k", "CappedLunarLander-v0", "ppo
 #: CVaR-PPO does not commit to the guard route early, where Return Capping from scratch often does (study_findings.md).
 _DISCRETE_CVAR_PPO_50K = EvalRow("discrete_maze_cvar_ppo_50k", "CappedGuardedMazeDiscrete-v0", "cvar_ppo", -4.4,
                                  _WITHIN_4, FIGURE_LINE, n_timesteps=50_000)  # fmt: skip
+#: Masked CVaR-PPO for the first 400k steps of the continuous maze's budget (paper guard), which Return Capping
+#: continues: the same pipeline as ``_DISCRETE_CVAR_PPO_50K``'s (study_findings.md, arm ``cvar_ppo_400k_paper``).
+_MAZE_CVAR_PPO_400K = EvalRow("maze_paper_guard_masked_cvar_ppo_400k", "CappedGuardedMaze-v0", "maskable_cvar_ppo",
+                              -20.0, "guard-avoiding (>= -20)", FIGURE_LINE, n_timesteps=400_000)  # fmt: skip
 #: The paper's seeds where it states them: 8 on the autonomous vehicle, 6 on the continuous maze (appendix).
 _PAPER_SEEDS = {"CappedAutonomousVehicle-v0": 8, "CappedGuardedMaze-v0": 6}
 _BASELINES = (("cvar_ppo", "cvar_ppo"), ("cvar_pg", "cvar_pg"), ("ppo", "ppo"))
@@ -146,6 +150,9 @@ ROWS: dict[str, EvalRow] = _rows(
     EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
             "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
     _MAZE,
+    EvalRow("maze_paper_guard_masked_from_cvar_ppo", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
+            "guard-avoiding (>= -20)", ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9, n_timesteps=600_000,
+            start_from=_MAZE_CVAR_PPO_400K, x_offset=400_000, above_row="maze_paper_guard_masked_cvar_ppo"),
     EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17", "every seed >= 17, mean >= 20.5",
             (("win_prob", "0.88"),), 1.0, 20.5),
     _BETTING,
@@ -167,6 +174,7 @@ ROWS: dict[str, EvalRow] = _rows(
     *_lines(_DISCRETE, FIGURE_BLOCK_SIZE, *_MASKED_BASELINES),
     _LANDER_PPO_400K,
     _DISCRETE_CVAR_PPO_50K,
+    _MAZE_CVAR_PPO_400K,
     EvalRow("lunar_lander_offset", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
             n_timesteps=1_100_000, start_from=_LANDER_PPO_400K, x_offset=400_000, block_size=FIGURE_BLOCK_SIZE),
     EvalRow("lunar_lander_mix", "CappedLunarLander-v0", "mix_cvar_pg", 200.0, ">= 200", FIGURE_LINE, _LANDER,

@@ -189,6 +189,10 @@ ARMS: dict[str, Arm] = _arms(*(
     Arm("cvar_ppo_400k_paper", "maze_paper_guard_masked", "cvar_ppo_50k_nomask's pipeline on the paper guard: masked "
         "CVaR-PPO (its row) for the first 400k steps, then the row for the other 600k", (),
         WarmStart("maskable_cvar_ppo", 400_000)),
+    # The twenty-second session's: the same pipeline on the reference guard (both guards share the two YAML rows).
+    Arm("cvar_ppo_400k_reference", "maze_reference_guard_masked", "cvar_ppo_400k_paper's pipeline on the reference "
+        "guard: masked CVaR-PPO for the first 400k steps, then the row for the other 600k", (),
+        WarmStart("maskable_cvar_ppo", 400_000)),
 ))  # fmt: skip
 
 
