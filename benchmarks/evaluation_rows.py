@@ -134,6 +134,10 @@ _DISCRETE_CVAR_PPO_50K = EvalRow("discrete_maze_cvar_ppo_50k", "CappedGuardedMaz
 #: continues: the same pipeline as ``_DISCRETE_CVAR_PPO_50K``'s (study_findings.md, arm ``cvar_ppo_400k_paper``).
 _MAZE_CVAR_PPO_400K = EvalRow("maze_paper_guard_masked_cvar_ppo_400k", "CappedGuardedMaze-v0", "maskable_cvar_ppo",
                               -20.0, "guard-avoiding (>= -20)", FIGURE_LINE, n_timesteps=400_000)  # fmt: skip
+#: The same first stage on the reference guard.
+_REFERENCE_CVAR_PPO_400K = EvalRow("maze_reference_guard_masked_cvar_ppo_400k", "CappedGuardedMaze-v0",
+                                   "maskable_cvar_ppo", -20.0, "guard-avoiding (>= -20)", FIGURE_LINE,
+                                   _REFERENCE_GUARD, n_timesteps=400_000)  # fmt: skip
 #: The paper's seeds where it states them: 8 on the autonomous vehicle, 6 on the continuous maze (appendix).
 _PAPER_SEEDS = {"CappedAutonomousVehicle-v0": 8, "CappedGuardedMaze-v0": 6}
 _BASELINES = (("cvar_ppo", "cvar_ppo"), ("cvar_pg", "cvar_pg"), ("ppo", "ppo"))
@@ -149,6 +153,9 @@ ROWS: dict[str, EvalRow] = _rows(
     _VEHICLE,
     EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
             "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
+    EvalRow("maze_reference_guard_masked_from_cvar_ppo", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
+            "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0, n_timesteps=600_000,
+            start_from=_REFERENCE_CVAR_PPO_400K, x_offset=400_000),
     _MAZE,
     EvalRow("maze_paper_guard_masked_from_cvar_ppo", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
             "guard-avoiding (>= -20)", ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9, n_timesteps=600_000,
@@ -175,6 +182,7 @@ ROWS: dict[str, EvalRow] = _rows(
     _LANDER_PPO_400K,
     _DISCRETE_CVAR_PPO_50K,
     _MAZE_CVAR_PPO_400K,
+    _REFERENCE_CVAR_PPO_400K,
     EvalRow("lunar_lander_offset", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
             n_timesteps=1_100_000, start_from=_LANDER_PPO_400K, x_offset=400_000, block_size=FIGURE_BLOCK_SIZE),
     EvalRow("lunar_lander_mix", "CappedLunarLander-v0", "mix_cvar_pg", 200.0, ">= 200", FIGURE_LINE, _LANDER,
