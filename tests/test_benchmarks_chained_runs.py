@@ -132,3 +132,22 @@ def test_offset_and_mix_runs_start_from_a_trained_ppo_through_rl_zoo(tmp_path: P
     assert "Loading pretrained agent" in log
     mix = MixCVaRPG.load(rows["lunar_lander_mix"].run(1000).final_model(tmp_path), device="cpu")
     assert Path(mix.risk_neutral_model).resolve() == source.final_model(tmp_path).resolve()
+
+
+CONTINUED = [name for name, row in evaluate.ROWS.items() if row.start_from is not None and row.algo != "mix_cvar_pg"]
+
+
+@pytest.mark.parametrize("name", CONTINUED)
+def test_a_continued_row_loads_its_source_and_keeps_the_budget_of_its_yaml_row(name: str) -> None:
+    # RL Zoo's -i loads the source's model into the row's algorithm, so both YAML rows must build the same network;
+    # and the two stages together take the continued algorithm's own budget (the paper's), no more.
+    from benchmarks.evaluation_plan import budget
+    from benchmarks.grid_run import yaml_rows
+
+    row = evaluate.ROWS[name]
+    source_rows, rows = yaml_rows(row.start_from.algo), yaml_rows(row.algo)
+    source_entry, entry = source_rows.get(row.env) or source_rows["default"], rows.get(row.env) or rows["default"]
+    assert source_entry.get("policy_kwargs") == entry.get("policy_kwargs")
+    assert budget(row.start_from) + budget(row) == int(float(entry["n_timesteps"]))
+    assert row.x_offset == budget(row.start_from)
+    assert row.start_from.env_kwargs == row.env_kwargs
