@@ -78,6 +78,8 @@ CappedGuardedMaze-v0:
   # Its other two: -3.7 (VaR of the optimal guard-avoiding route) and -54 (CVaR of the expected-value policy).
   min_cap: -151.0
 
+# Continuing CVaR-PPO's model after its first 50k steps (RL Zoo -i, -n 50000; README) avoids an early commitment
+# to the guard route (results: benchmarks/RESULTS.md).
 CappedGuardedMazeDiscrete-v0:
   n_timesteps: !!float 1e5
   n_envs: 4

@@ -39,6 +39,8 @@ CappedAutonomousVehicle-v0:
   vf_coef: 1.0
   target_kl: 0.02
 
+# Continuing masked CVaR-PPO's model after its first 400k steps (RL Zoo -i, -n 600000; README) avoids an early
+# commitment to the guard route (results: benchmarks/RESULTS.md).
 CappedGuardedMaze-v0:
   n_timesteps: !!float 1e6
   n_envs: 10
