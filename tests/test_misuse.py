@@ -265,6 +265,7 @@ def test_loading_the_wrong_kind_of_zip_is_refused(loader: type, kind: str, messa
         (CVaRPPO, "CappedPPO"),
         (CappedPPO, "CVaRPPO"),
         (MaskableCappedPPO, "MaskablePPO"),
+        (MaskableCappedPPO, "MaskableCVaRPPO"),  # the continuous maze's two-stage recipe (README)
         (MaskableCVaRPPO, "MaskablePPO"),
         (MaskableCVaRPPO, "MaskableCappedPPO"),
     ],
