@@ -106,6 +106,8 @@ _VEHICLE_LINES = _baselines("vehicle_masked", "Return Capping, masked (C^M = -25
 _VEHICLE_PAPER = ("CVaR-PPO performs very similarly to Return Capping, CVaR-PG takes significantly longer to converge; "
                   "two of CVaR-PPO's eight seeds never reached the goal")  # fmt: skip
 
+_MAZE_LINES = _baselines("maze_paper_guard_masked", "Return Capping, masked (C^M = -151)")
+
 FIGURES: tuple[PaperFigure, ...] = (
     PaperFigure(
         "paper_betting_baselines", "Betting Game: baselines", _baselines("betting", "Return Capping (C^M = 0)", False),
@@ -135,10 +137,11 @@ FIGURES: tuple[PaperFigure, ...] = (
     ),
     PaperFigure(
         "paper_maze_baselines", "Continuous Guarded Maze: baselines",
-        _baselines("maze_paper_guard_masked", "Return Capping, masked (C^M = -151)"),
+        (*_MAZE_LINES, Line("maze_paper_guard_masked_from_cvar_ppo",
+                                       "Return Capping after 4e5 of CVaR-PPO (ours, not in the paper)")),
         "Return Capping outperforms every baseline: all six of its seeds reach the CVaR-optimal policy; of CVaR-PPO's "
         "six, two reach it, one the risk-neutral policy and three never reach the goal; no CVaR-PG run reaches the "
-        "goal", "first_best",
+        "goal", "first_best", tuple(line.row for line in _MAZE_LINES),
     ),
     PaperFigure(
         "paper_maze_min_caps", "Continuous Guarded Maze, Return Capping (masked): minimum cap",
