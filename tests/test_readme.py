@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 from pathlib import Path
 
 from sb3_cvar import exact
@@ -72,3 +73,38 @@ def test_the_capped_ppo_argument_table_is_its_signature_beyond_ppos() -> None:
     table = _argument_table(README.read_text())
     assert list(table) == list(extras)
     assert {name: table[name] for name in extras} == {name: repr(default) for name, default in extras.items()}
+
+
+def _train_commands(text: str) -> list[str]:
+    """The README's ``rl_zoo3.train`` commands, continuation lines joined."""
+    joined = text.replace("\\\n", " ")
+    return [line.split("#")[0].strip() for line in joined.splitlines() if line.startswith("python -m rl_zoo3.train")]
+
+
+def _option(command: str, flag: str) -> str | None:
+    words = command.split()
+    return words[words.index(flag) + 1] if flag in words else None
+
+
+def test_the_readmes_two_stage_recipes_are_evaluation_rows() -> None:
+    # A recipe the README gives (one algorithm, then another continuing its model with -i) is what a block measured:
+    # an evaluation row with the same algorithms, env and budgets, and the -i path is where the first command saves.
+    import sys
+
+    sys.path.insert(0, str(README.parent))
+    from benchmarks.evaluation_plan import budget
+    from benchmarks.evaluation_rows import ROWS
+
+    commands = _train_commands(README.read_text())
+    recipes = [(first, then) for first, then in itertools.pairwise(commands) if _option(then, "-i")]
+    assert len(recipes) >= 2
+    for first, then in recipes:
+        algo, env, steps = _option(first, "--algo"), _option(first, "--env"), int(_option(first, "-n"))
+        assert _option(then, "-i") == f"logs/{algo}/{env}_1/{env}.zip"
+        assert _option(then, "--env") == env
+        matching = [
+            row for row in ROWS.values()
+            if row.start_from is not None and (row.start_from.algo, row.algo, row.env) == (algo, _option(then, "--algo"), env)
+            and (budget(row.start_from), budget(row)) == (steps, int(_option(then, "-n")))
+        ]  # fmt: skip
+        assert matching, f"no evaluation row runs {first!r} then {then!r}"
