@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.evaluation_rows import ROWS, EvalRow
-from benchmarks.grid_run import yaml_rows
+from benchmarks.grid_run import yaml_entry
 
 __all__ = ["budget", "remaining", "remaining_markdown"]
 
@@ -31,8 +31,7 @@ def budget(row: EvalRow) -> int:
     """
     if row.n_timesteps is not None:
         return row.n_timesteps
-    entries = yaml_rows(row.algo)
-    return int(float((entries.get(row.env) or entries["default"])["n_timesteps"]))
+    return int(float(yaml_entry(row.algo, row.env)["n_timesteps"]))
 
 
 def remaining(manifest: Sequence[dict], evaluation: pd.DataFrame, selection: pd.DataFrame | None = None) -> pd.DataFrame:

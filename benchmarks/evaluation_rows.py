@@ -3,11 +3,11 @@ must reach. Data only; ``benchmarks.evaluate`` runs and collects the blocks."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from benchmarks.run_grid import Run
 
-__all__ = ["BLOCK_SIZE", "EXACT_ENVS", "FIGURE_BLOCK_SIZE", "FIGURE_LINE", "ROWS", "ZOO_EVAL_FREQ", "EvalRow"]
+__all__ = ["BLOCK_SIZE", "EXACT_ENVS", "FIGURE_BLOCK_SIZE", "FIGURE_LINE", "ROWS", "ZOO_EVAL_FREQ", "EvalRow", "continued"]
 
 #: Seeds of a block of a row with a target (issue 26), and the fewest of a line only a figure draws (issue 28).
 BLOCK_SIZE = 10
@@ -110,6 +110,24 @@ def _lines(main: EvalRow, size: int, *lines: tuple[str, str] | float) -> tuple[E
     return tuple(made)
 
 
+def continued(main: EvalRow, algo: str, first_steps: int, then_steps: int) -> EvalRow:
+    """
+    ``main`` trained in two stages: ``algo``'s YAML row for ``first_steps`` (the row ``<main>_<stage>_<k>k``, a
+    figure's line; ``<stage>`` is ``algo`` without ``maskable_``), then ``main``'s own for ``then_steps`` continuing its
+    model (RL Zoo ``-i``): the row ``<main>_from_<stage>``, with ``main``'s criterion and target, drawn shifted by the
+    first stage.
+
+    :param main: The row trained in the second stage.
+    :param algo: RL Zoo algorithm of the first stage.
+    :param first_steps: Env steps of the first stage.
+    :param then_steps: Env steps of the second.
+    """
+    stage = algo.removeprefix("maskable_")
+    first = EvalRow(f"{main.name}_{stage}_{first_steps // 1000}k", main.env, algo, main.threshold, main.criterion,
+                    FIGURE_LINE, main.env_kwargs, n_timesteps=first_steps)  # fmt: skip
+    return replace(main, name=f"{main.name}_from_{stage}", n_timesteps=then_steps, start_from=first, x_offset=first_steps)
+
+
 _WITHIN_4 = "within 10% of -4"
 _LANDER = (("fixed_reset_seed", "4"),)
 _BETTING = EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75", "mean >= 3.75", min_mean=3.75)
@@ -126,18 +144,15 @@ _LUNAR = EvalRow("lunar_lander", "CappedLunarLander-v0", "capped_ppo", 200.0, ">
 #: (Section 6); Return Capping (offset) continues it, MIX mixes it in.
 _LANDER_PPO_400K = EvalRow("lunar_lander_ppo_400k", "CappedLunarLander-v0", "ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
                            n_timesteps=400_000, block_size=FIGURE_BLOCK_SIZE)  # fmt: skip
-#: CVaR-PPO for the first half of the unmasked discrete maze's budget, which Return Capping continues (RL Zoo ``-i``):
-#: CVaR-PPO does not commit to the guard route early, where Return Capping from scratch often does (study_findings.md).
-_DISCRETE_CVAR_PPO_50K = EvalRow("discrete_maze_cvar_ppo_50k", "CappedGuardedMazeDiscrete-v0", "cvar_ppo", -4.4,
-                                 _WITHIN_4, FIGURE_LINE, n_timesteps=50_000)  # fmt: skip
-#: Masked CVaR-PPO for the first 400k steps of the continuous maze's budget (paper guard), which Return Capping
-#: continues: the same pipeline as ``_DISCRETE_CVAR_PPO_50K``'s (study_findings.md, arm ``cvar_ppo_400k_paper``).
-_MAZE_CVAR_PPO_400K = EvalRow("maze_paper_guard_masked_cvar_ppo_400k", "CappedGuardedMaze-v0", "maskable_cvar_ppo",
-                              -20.0, "guard-avoiding (>= -20)", FIGURE_LINE, n_timesteps=400_000)  # fmt: skip
-#: The same first stage on the reference guard.
-_REFERENCE_CVAR_PPO_400K = EvalRow("maze_reference_guard_masked_cvar_ppo_400k", "CappedGuardedMaze-v0",
-                                   "maskable_cvar_ppo", -20.0, "guard-avoiding (>= -20)", FIGURE_LINE,
-                                   _REFERENCE_GUARD, n_timesteps=400_000)  # fmt: skip
+_DISCRETE_NOMASK = EvalRow("discrete_maze", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10",
+                           min_fraction=0.8)  # fmt: skip
+_MAZE_REFERENCE = EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
+                          "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0)  # fmt: skip
+#: The mazes' rows after a CVaR-PPO first stage (its YAML row, RL Zoo ``-i``): CVaR-PPO does not commit to the guard
+#: route early, where Return Capping from scratch sometimes does (study_findings.md). The budget is the row's own.
+_DISCRETE_FROM_CVAR_PPO = continued(_DISCRETE_NOMASK, "cvar_ppo", 50_000, 50_000)
+_REFERENCE_FROM_CVAR_PPO = continued(_MAZE_REFERENCE, "maskable_cvar_ppo", 400_000, 600_000)
+_MAZE_FROM_CVAR_PPO = continued(_MAZE, "maskable_cvar_ppo", 400_000, 600_000)
 #: The paper's seeds where it states them: 8 on the autonomous vehicle, 6 on the continuous maze (appendix).
 _PAPER_SEEDS = {"CappedAutonomousVehicle-v0": 8, "CappedGuardedMaze-v0": 6}
 _BASELINES = (("cvar_ppo", "cvar_ppo"), ("cvar_pg", "cvar_pg"), ("ppo", "ppo"))
@@ -147,19 +162,13 @@ _MASKED_BASELINES = (("cvar_ppo", "maskable_cvar_ppo"), ("cvar_pg", "maskable_cv
 #: draw beside them (issue 28): baselines and the paper's other minimum caps.
 ROWS: dict[str, EvalRow] = _rows(
     _DISCRETE,
-    EvalRow("discrete_maze", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10", min_fraction=0.8),
-    EvalRow("discrete_maze_from_cvar_ppo", "CappedGuardedMazeDiscrete-v0", "capped_ppo", -4.4, _WITHIN_4, ">= 8/10",
-            min_fraction=0.8, n_timesteps=50_000, start_from=_DISCRETE_CVAR_PPO_50K, x_offset=50_000),
+    _DISCRETE_NOMASK,
+    _DISCRETE_FROM_CVAR_PPO,
     _VEHICLE,
-    EvalRow("maze_reference_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
-            "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0),
-    EvalRow("maze_reference_guard_masked_from_cvar_ppo", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
-            "guard-avoiding (>= -20)", ">= 9/10, mean >= -8", _REFERENCE_GUARD, 0.9, -8.0, n_timesteps=600_000,
-            start_from=_REFERENCE_CVAR_PPO_400K, x_offset=400_000),
+    _MAZE_REFERENCE,
+    _REFERENCE_FROM_CVAR_PPO,
     _MAZE,
-    EvalRow("maze_paper_guard_masked_from_cvar_ppo", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0,
-            "guard-avoiding (>= -20)", ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9, n_timesteps=600_000,
-            start_from=_MAZE_CVAR_PPO_400K, x_offset=400_000, above_row="maze_paper_guard_masked_cvar_ppo"),
+    _MAZE_FROM_CVAR_PPO,
     EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17", "every seed >= 17, mean >= 20.5",
             (("win_prob", "0.88"),), 1.0, 20.5),
     _BETTING,
@@ -180,9 +189,7 @@ ROWS: dict[str, EvalRow] = _rows(
     *_lines(_MAZE, _PAPER_SEEDS[_MAZE.env], *_MASKED_BASELINES[1:]),
     *_lines(_DISCRETE, FIGURE_BLOCK_SIZE, *_MASKED_BASELINES),
     _LANDER_PPO_400K,
-    _DISCRETE_CVAR_PPO_50K,
-    _MAZE_CVAR_PPO_400K,
-    _REFERENCE_CVAR_PPO_400K,
+    *(row.start_from for row in (_DISCRETE_FROM_CVAR_PPO, _MAZE_FROM_CVAR_PPO, _REFERENCE_FROM_CVAR_PPO)),
     EvalRow("lunar_lander_offset", "CappedLunarLander-v0", "capped_ppo", 200.0, ">= 200", FIGURE_LINE, _LANDER,
             n_timesteps=1_100_000, start_from=_LANDER_PPO_400K, x_offset=400_000, block_size=FIGURE_BLOCK_SIZE),
     EvalRow("lunar_lander_mix", "CappedLunarLander-v0", "mix_cvar_pg", 200.0, ">= 200", FIGURE_LINE, _LANDER,

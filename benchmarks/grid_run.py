@@ -17,7 +17,7 @@ import yaml
 
 from benchmarks.legacy_params import current_params
 
-__all__ = ["HYPERPARAMS_DIR", "MIXING_ALGOS", "REPO_ROOT", "Run", "repo_relative", "yaml_rows"]
+__all__ = ["HYPERPARAMS_DIR", "MIXING_ALGOS", "REPO_ROOT", "Run", "repo_relative", "yaml_entry", "yaml_rows"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
@@ -152,3 +152,15 @@ def yaml_rows(algo: str, hyperparams_dir: Path = HYPERPARAMS_DIR) -> dict:
         return {}
     with path.open() as file:
         return yaml.safe_load(file) or {}
+
+
+def yaml_entry(algo: str, env: str, hyperparams_dir: Path = HYPERPARAMS_DIR) -> dict:
+    """
+    The row an env trains with in ``hyperparams/{algo}.yml``: its own, else the file's ``default`` one.
+
+    :param algo: RL Zoo algorithm name.
+    :param env: Env id.
+    :param hyperparams_dir: Folder of the YAML files.
+    """
+    entries = yaml_rows(algo, hyperparams_dir)
+    return entries.get(env) or entries["default"]

@@ -17,7 +17,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -27,7 +27,7 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 
 from benchmarks.evaluate import FIRST_BLOCK, ROWS
 from benchmarks.evaluation_plan import budget
-from benchmarks.evaluation_rows import EvalRow
+from benchmarks.evaluation_rows import EvalRow, continued
 from benchmarks.grid_run import Run
 from benchmarks.run_grid import REPO_ROOT, is_done, run_one
 from benchmarks.summary import collect as collect_runs
@@ -74,9 +74,8 @@ class WarmStart:
         total = budget(row)
         if not 0 < self.n_timesteps < total:
             raise ValueError(f"WarmStart n_timesteps must be in (0, {total}) for {row.env}, got {self.n_timesteps}")
-        run = row.run(seed)
-        source = Run(run.env, self.algo, seed, None, run.env_kwargs, self.n_timesteps)
-        return source, replace(run, n_timesteps=total - self.n_timesteps, start_from=source)
+        staged = continued(row, self.algo, self.n_timesteps, total - self.n_timesteps)
+        return staged.start_from.run(seed), staged.run(seed)
 
 
 @dataclass(frozen=True)

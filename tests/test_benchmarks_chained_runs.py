@@ -142,12 +142,11 @@ def test_a_continued_row_loads_its_source_and_keeps_the_budget_of_its_yaml_row(n
     # RL Zoo's -i loads the source's model into the row's algorithm, so both YAML rows must build the same network;
     # and the two stages together take the continued algorithm's own budget (the paper's), no more.
     from benchmarks.evaluation_plan import budget
-    from benchmarks.grid_run import yaml_rows
+    from benchmarks.grid_run import yaml_entry
 
     row = evaluate.ROWS[name]
-    source_rows, rows = yaml_rows(row.start_from.algo), yaml_rows(row.algo)
-    source_entry, entry = source_rows.get(row.env) or source_rows["default"], rows.get(row.env) or rows["default"]
-    assert source_entry.get("policy_kwargs") == entry.get("policy_kwargs")
+    entry = yaml_entry(row.algo, row.env)
+    assert yaml_entry(row.start_from.algo, row.env).get("policy_kwargs") == entry.get("policy_kwargs")
     assert budget(row.start_from) + budget(row) == int(float(entry["n_timesteps"]))
     assert row.x_offset == budget(row.start_from)
     assert row.start_from.env_kwargs == row.env_kwargs
