@@ -5,11 +5,16 @@ from __future__ import annotations
 import contextlib
 import io
 import itertools
+import sys
 from pathlib import Path
 
 from sb3_cvar import exact
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+sys.path.insert(0, str(README.parent))  # benchmarks/ (the evaluation rows) is not installed with the package
+
+from benchmarks.evaluation_plan import budget  # noqa: E402
+from benchmarks.evaluation_rows import ROWS  # noqa: E402
 
 
 def test_exact_optima_table_is_the_output_of_the_documented_command() -> None:
@@ -89,12 +94,6 @@ def _option(command: str, flag: str) -> str | None:
 def test_the_readmes_two_stage_recipes_are_evaluation_rows() -> None:
     # A recipe the README gives (one algorithm, then another continuing its model with -i) is what a block measured:
     # an evaluation row with the same algorithms, env and budgets, and the -i path is where the first command saves.
-    import sys
-
-    sys.path.insert(0, str(README.parent))
-    from benchmarks.evaluation_plan import budget
-    from benchmarks.evaluation_rows import ROWS
-
     commands = _train_commands(README.read_text())
     recipes = [(first, then) for first, then in itertools.pairwise(commands) if _option(then, "-i")]
     assert len(recipes) >= 2
