@@ -11,8 +11,9 @@ import pytest
 # benchmarks/ is a folder of the repository, not of the installed package (pyproject has no pytest pythonpath).
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks import evaluate
+from benchmarks.evaluation_plan import budget
 from benchmarks.evaluation_rows import FIGURE_LINE, EvalRow
-from benchmarks.grid_run import Run
+from benchmarks.grid_run import Run, yaml_entry
 
 LANDER = (("fixed_reset_seed", "4"),)
 
@@ -141,9 +142,6 @@ CONTINUED = [name for name, row in evaluate.ROWS.items() if row.start_from is no
 def test_a_continued_row_loads_its_source_and_keeps_the_budget_of_its_yaml_row(name: str) -> None:
     # RL Zoo's -i loads the source's model into the row's algorithm, so both YAML rows must build the same network;
     # and the two stages together take the continued algorithm's own budget (the paper's), no more.
-    from benchmarks.evaluation_plan import budget
-    from benchmarks.grid_run import yaml_entry
-
     row = evaluate.ROWS[name]
     entry = yaml_entry(row.algo, row.env)
     assert yaml_entry(row.start_from.algo, row.env).get("policy_kwargs") == entry.get("policy_kwargs")
