@@ -40,6 +40,10 @@ _REFERENCE_PPO = ("cap_eta:0.2", "target_kl:None")
 _REFERENCE_UPDATE = ("vf_coef:1.0", "training_options:" + repr({
     "reward_scale": 0.00390625, "advantage_normalization": "rollout", "recompute_advantages": True, "value_loss": "huber",
 }))
+#: The masked continuous maze's row put back to the paper's settings (eta 0.2 from the minimum cap, no KL stop, no
+#: entropy schedule, permutation minibatches, no std floor) with the reference code's update.
+_PAPER_MAZE_ROW = ("cap_eta:0.2", "cap_eta_down:None", "initial_cap:None", "target_kl:None", "callback:None",
+                   *_REFERENCE_UPDATE)
 #: The learning rate decayed linearly from 1e-3 to 0 (RL Zoo's ``lin_`` schedule).
 _LR_LINEAR = ("learning_rate:'lin_1e-3'",)
 
@@ -204,6 +208,14 @@ ARMS: dict[str, Arm] = _arms(*(
         (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'")),
     Arm("eps_maze_unmasked", "maze_paper_guard", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets "
         "optimizer_kwargs), on the paper's own row", (_adam("1e-5", ortho=True),)),
+    # The twenty-fourth session's: the same update at the reference code's own guard, and on the masked row started
+    # again from the paper's settings (its seven additions removed: eta 1 from a cap of 0 with half steps down, KL early
+    # stopping, the late entropy penalty, minibatches with replacement, the advantage std floor).
+    Arm("reference_update_reference_unmasked", "maze_reference_guard", "reference_update_maze_unmasked at the "
+        "reference code's own guard (its defaults: present w.p. 0.05, cost 64, first 32 steps penalised)",
+        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'")),
+    Arm("reference_update_maze_masked", "maze_paper_guard_masked", "the masked row started again from the paper's "
+        "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW),
 ))  # fmt: skip
 
 
