@@ -1,6 +1,7 @@
 """Screens: candidate settings ("arms") of a row, on selection seeds (below 1000), before a row is frozen.
 
-An arm is data: a name, the row it modifies, one line of purpose and the RL Zoo ``-params`` it adds to that row.
+An arm is data (:class:`benchmarks.studies.arms.Arm`): a name, one line of purpose, the RL Zoo ``-params`` it adds
+to the row it modifies (``row``), and optionally a first stage under another algorithm (``warm_start``).
 Each arm's runs are ordinary ``benchmarks.runner.grid`` runs under ``benchmarks/screen/<arm>/`` (not committed); the
 per-run results go to ``results/screens.csv`` and the per-update curves to ``results/screen_curves.csv``, so the
 record of what was tried, and on which seeds, is committed beside the blocks (``benchmarks/evaluation.md``).
@@ -17,103 +18,39 @@ import argparse
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from benchmarks.analysis.summary import collect as collect_runs
-from benchmarks.evaluation.plan import budget
-from benchmarks.evaluation.rows import FIRST_BLOCK, ROWS, EvalRow, continued
+from benchmarks.evaluation.rows import FIRST_BLOCK, ROWS
 from benchmarks.paths import RESULTS_DIR, SCREEN_DIR
-from benchmarks.runner.run import Run, is_done, run_one
+from benchmarks.runner.run import is_done, run_one
+from benchmarks.studies.arms import Arm, WarmStart, by_name
 
-__all__ = ["ARMS", "Arm", "WarmStart", "collect", "main"]
+__all__ = ["ARMS", "collect", "main"]
 
 _NET = "net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False"
 #: The reference code's PPO update on the discrete maze rows (their training options, with its permutation minibatches).
 _FAITHFUL_OPTIONS = {"reward_scale": 0.00390625, "advantage_normalization": "rollout", "advantage_std_floor": 1.0,
-                     "recompute_advantages": True, "value_loss": "huber", "minibatch_sampling": "permutation"}
+                     "recompute_advantages": True, "value_loss": "huber", "minibatch_sampling": "permutation"}  # fmt: skip
 _REFERENCE_PPO = ("cap_eta:0.2", "target_kl:None")
 #: The reference code's PPO update on a row trained with SB3's (rewards / 256, advantages standardised per rollout and
 #: recomputed per epoch, smooth-L1 value loss with weight 1).
 _REFERENCE_UPDATE = ("vf_coef:1.0", "training_options:" + repr({
     "reward_scale": 0.00390625, "advantage_normalization": "rollout", "recompute_advantages": True, "value_loss": "huber",
-}))
+}))  # fmt: skip
 #: The masked continuous maze's row put back to the paper's settings (eta 0.2 from the minimum cap, no KL stop, no
 #: entropy schedule, permutation minibatches, no std floor) with the reference code's update.
 _PAPER_MAZE_ROW = ("cap_eta:0.2", "cap_eta_down:None", "initial_cap:None", "target_kl:None", "callback:None",
-                   *_REFERENCE_UPDATE)
+                   *_REFERENCE_UPDATE)  # fmt: skip
 #: The learning rate decayed linearly from 1e-3 to 0 (RL Zoo's ``lin_`` schedule).
 _LR_LINEAR = ("learning_rate:'lin_1e-3'",)
-
-
-@dataclass(frozen=True)
-class WarmStart:
-    """
-    A first training stage under another algorithm, whose final model an arm's runs continue (RL Zoo's ``-i``) for
-    the rest of the row's budget: the two stages together take the row's ``n_timesteps``.
-
-    :param algo: RL Zoo algorithm of the first stage (its YAML row for the same env).
-    :param n_timesteps: Env steps of the first stage.
-    :param params: RL Zoo ``-params`` items of the first stage (e.g. the second stage's ``policy_kwargs``, which a
-        model loaded with ``-i`` must match).
-    """
-
-    algo: str
-    n_timesteps: int
-    params: tuple[str, ...] = ()
-
-    def runs(self, row: EvalRow, seed: int) -> tuple[Run, Run]:
-        """
-        The first stage's run and the continued one, for the row's run of a seed.
-
-        :param row: The evaluation row the arm modifies.
-        :param seed: The seed.
-        :raises ValueError: If the first stage takes the row's whole budget.
-        """
-        total = budget(row)
-        if not 0 < self.n_timesteps < total:
-            raise ValueError(f"WarmStart n_timesteps must be in (0, {total}) for {row.env}, got {self.n_timesteps}")
-        staged = continued(row, self.algo, self.n_timesteps, total - self.n_timesteps)
-        return staged.start_from.run(seed), staged.run(seed)
-
-
-@dataclass(frozen=True)
-class Arm:
-    """
-    A candidate setting of one evaluation row.
-
-    :param name: The arm's name (its folder under ``benchmarks/screen/``).
-    :param row: The evaluation row it modifies (``benchmarks.evaluation.blocks.ROWS``).
-    :param purpose: One line: what it changes and why.
-    :param params: RL Zoo ``-params key:value`` items added to the row.
-    :param warm_start: A first stage under another algorithm that the row's algorithm continues (``None``: none).
-    """
-
-    name: str
-    row: str
-    purpose: str
-    params: tuple[str, ...]
-    warm_start: WarmStart | None = None
-
-    def runs(self, seed: int) -> tuple[Run | None, Run]:
-        """
-        The arm's run of a seed and the first-stage run it continues (``None`` without :attr:`warm_start`).
-
-        :param seed: The seed.
-        """
-        row = ROWS[self.row]
-        return (None, row.run(seed)) if self.warm_start is None else self.warm_start.runs(row, seed)
 
 
 def _faithful(**changes: object) -> str:
     """The ``training_options:`` item of the reference code's update on the discrete maze rows, with changes."""
     return f"training_options:{ {**_FAITHFUL_OPTIONS, **changes}!r}"
-
-
-def _arms(*arms: Arm) -> dict[str, Arm]:
-    return {arm.name: arm for arm in arms}
 
 
 def _adam(eps: str, extra: str = "", ortho: bool = False) -> str:
@@ -122,8 +59,8 @@ def _adam(eps: str, extra: str = "", ortho: bool = False) -> str:
 
 
 #: Arms screened so far (the fourteenth session's, on the discrete maze; findings in ``benchmarks/study_findings.md``).
-ARMS: dict[str, Arm] = _arms(*(
-    Arm(name + suffix, row, purpose, params)
+ARMS: dict[str, Arm] = by_name(*(
+    Arm(name + suffix, purpose, params, row=row)
     for suffix, row in (("", "discrete_maze_masked"), ("_nomask", "discrete_maze"))
     for name, purpose, params in (
         ("faithful", "the reference code's training: paper's eta, no KL stop, permutation minibatches, its 1e-4 "
@@ -139,83 +76,84 @@ ARMS: dict[str, Arm] = _arms(*(
 ), *(
     # The fifteenth session's: the unmasked maze's block-1000 failures commit to the guard route by ~10k steps, while
     # the cap climbs from -90 to -45 in ~6 updates; the other rows' late losses, as the discrete maze's before eps.
-    Arm("eta_0.05_nomask", "discrete_maze", "the paper's eta / 4: the cap stays low (no route preferred) while both "
-        "routes are learnt", ("cap_eta:0.05",)),
-    Arm("lr_3e-4_nomask", "discrete_maze", "learning rate 3e-4 (SB3's PPO default): slower commitment to the first "
-        "route found", ("learning_rate:0.0003",)),
+    Arm("eta_0.05_nomask", "the paper's eta / 4: the cap stays low (no route preferred) while both "
+        "routes are learnt", ("cap_eta:0.05",), row="discrete_maze"),
+    Arm("lr_3e-4_nomask", "learning rate 3e-4 (SB3's PPO default): slower commitment to the first "
+        "route found", ("learning_rate:0.0003",), row="discrete_maze"),
     # Also the fifteenth session's: the row's failed runs on seeds 310-319 end on the guard route (an early commitment).
-    Arm("ent_0.01_nomask", "discrete_maze", "an entropy bonus of 0.01 (the row's 1e-5): keeps the 14-step route "
-        "sampled while the cap is still low", ("ent_coef:0.01",)),
-    Arm("ent_0.01_to_50k_nomask", "discrete_maze", "ent_0.01_nomask for the first half of training, then the row's "
+    Arm("ent_0.01_nomask", "an entropy bonus of 0.01 (the row's 1e-5): keeps the 14-step route "
+        "sampled while the cap is still low", ("ent_coef:0.01",), row="discrete_maze"),
+    Arm("ent_0.01_to_50k_nomask", "ent_0.01_nomask for the first half of training, then the row's "
         "1e-5", ("ent_coef:0.01", "callback:[{'sb3_cvar.callbacks.EntropyCoefficientSchedule': {'schedule': "
-                 "{50000: 1e-05}}}]")),
+                 "{50000: 1e-05}}}]"), row="discrete_maze"),
     # The sixteenth session's: twice the episodes per update (the same 100k steps, half the updates); stopped after
     # seeds 320-324 in the seventeenth (study_findings.md).
-    Arm("n_envs_8_nomask", "discrete_maze", "8 env copies (the row's 4): each update's VaR and gradient over twice the "
-        "episodes while both routes are still sampled", ("n_envs:8",)),
-    Arm("eps_lunar", "lunar_lander", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
-        (_adam("1e-5", ortho=True),)),
-    Arm("eps_maze_reference", "maze_reference_guard_masked", "Adam eps 1e-5 (as eps_lunar)", (_adam("1e-5"),)),
+    Arm("n_envs_8_nomask", "8 env copies (the row's 4): each update's VaR and gradient over twice the "
+        "episodes while both routes are still sampled", ("n_envs:8",), row="discrete_maze"),
+    Arm("eps_lunar", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets optimizer_kwargs)",
+        (_adam("1e-5", ortho=True),), row="lunar_lander"),
+    Arm("eps_maze_reference", "Adam eps 1e-5 (as eps_lunar)", (_adam("1e-5"),), row="maze_reference_guard_masked"),
     # The sixteenth session's (issue 28), CVaR-PPO on Lunar Lander. epochs_5's premise was wrong (the reference code
     # collects frames_per_batch / alpha frames and makes one pass over the selected ones, as SB3's one epoch): stopped
     # after one seed.
-    Arm("epochs_5_lunar_cvar_ppo", "lunar_lander_cvar_ppo", "5 epochs (5 passes over the selected transitions)",
-        ("n_epochs:5",)),
-    Arm("reference_training_lunar_cvar_ppo", "lunar_lander_cvar_ppo", "the reference code's PPO update: rewards / 256, "
+    Arm("epochs_5_lunar_cvar_ppo", "5 epochs (5 passes over the selected transitions)",
+        ("n_epochs:5",), row="lunar_lander_cvar_ppo"),
+    Arm("reference_training_lunar_cvar_ppo", "the reference code's PPO update: rewards / 256, "
         "advantages standardised over the whole rollout before the selection, Huber value loss with weight 1",
-        _REFERENCE_UPDATE),
-    Arm("reference_training_lunar", "lunar_lander", "Return Capping with the reference code's PPO update (as "
-        "reference_training_lunar_cvar_ppo): against the late losses of a good policy", _REFERENCE_UPDATE),
+        _REFERENCE_UPDATE, row="lunar_lander_cvar_ppo"),
+    Arm("reference_training_lunar", "Return Capping with the reference code's PPO update (as "
+        "reference_training_lunar_cvar_ppo): against the late losses of a good policy", _REFERENCE_UPDATE, row="lunar_lander"),
     # The seventeenth session's: a good policy's late collapses start from one bad batch, and the cap's drop to the
     # minimum cap then gives one very large update (approx_kl up to 0.87); smaller late steps, RL Zoo's own way.
-    Arm("lr_linear_lunar", "lunar_lander", "learning rate 1e-3 decayed linearly to 0 (RL Zoo's lin_1e-3): small "
-        "steps late, when a good policy collapses", _LR_LINEAR),
-    Arm("lr_linear_maze_reference", "maze_reference_guard_masked", "lr_linear_lunar's change on the continuous maze "
-        "(reference guard): against its late loss of the guard-avoiding route", _LR_LINEAR),
+    Arm("lr_linear_lunar", "learning rate 1e-3 decayed linearly to 0 (RL Zoo's lin_1e-3): small "
+        "steps late, when a good policy collapses", _LR_LINEAR, row="lunar_lander"),
+    Arm("lr_linear_maze_reference", "lr_linear_lunar's change on the continuous maze "
+        "(reference guard): against its late loss of the guard-avoiding route", _LR_LINEAR, row="maze_reference_guard_masked"),
     # The eighteenth session's: both guards share the YAML row CappedGuardedMaze-v0, so a change for one is a change
     # for both; this arm checks the paper guard under it before the shared row can take it.
-    Arm("lr_linear_maze_paper", "maze_paper_guard_masked", "lr_linear_maze_reference's change at the paper's guard: "
-        "the shared YAML row takes it only if this guard does not lose by it", _LR_LINEAR),
+    Arm("lr_linear_maze_paper", "lr_linear_maze_reference's change at the paper's guard: "
+        "the shared YAML row takes it only if this guard does not lose by it", _LR_LINEAR, row="maze_paper_guard_masked"),
     # The twenty-first session's: a cap step not tried on the unmasked discrete maze since its row took Adam eps 1e-5
     # (eta 1 had one of 2 seeds collapse to -100 under PyTorch's 1e-8, like the late losses that eps fixed).
-    Arm("eta_1_nomask", "discrete_maze", "cap_eta 1 (the row's 0.2; the continuous maze rows' step): the cap is each "
+    Arm("eta_1_nomask", "cap_eta 1 (the row's 0.2; the continuous maze rows' step): the cap is each "
         "batch's own VaR, as the guard-route commitment on the continuous maze's paper guard went with it",
-        ("cap_eta:1.0",)),
+        ("cap_eta:1.0",), row="discrete_maze"),
     # Also the twenty-first session's: on the paper guard, the higher the cap is held early (the minimum-cap blocks:
     # -3.7 0/6, -54 3/6, -151 7/10 guard-avoiding), the more runs commit to the guard route; the row's cap starts at 0.
-    Arm("cap_from_min_paper", "maze_paper_guard_masked", "the cap starts at the minimum cap (-151) and moves by eta 1 "
+    Arm("cap_from_min_paper", "the cap starts at the minimum cap (-151) and moves by eta 1 "
         "both ways (the row starts it at 0 and steps down by halves): a low cap while the routes are being learnt",
-        ("initial_cap:None", "cap_eta_down:None")),
+        ("initial_cap:None", "cap_eta_down:None"), row="maze_paper_guard_masked"),
     # Also the twenty-first session's: CVaR-PPO's unmasked selection runs never sat on the guard route (their batch CVaR
     # went from the -100 of timeouts straight to the safe route's -4), where Return Capping's commit by ~20k steps.
-    Arm("cvar_ppo_50k_nomask", "discrete_maze", "the row's first 50k steps trained by CVaR-PPO (its row, with this "
+    Arm("cvar_ppo_50k_nomask", "the row's first 50k steps trained by CVaR-PPO (its row, with this "
         "row's policy_kwargs), then Return Capping for the other 50k", (),
-        WarmStart("cvar_ppo", 50_000, (_adam("1e-5"),))),
-    Arm("cvar_ppo_400k_paper", "maze_paper_guard_masked", "cvar_ppo_50k_nomask's pipeline on the paper guard: masked "
+        warm_start=WarmStart("cvar_ppo", 50_000, (_adam("1e-5"),)), row="discrete_maze"),
+    Arm("cvar_ppo_400k_paper", "cvar_ppo_50k_nomask's pipeline on the paper guard: masked "
         "CVaR-PPO (its row) for the first 400k steps, then the row for the other 600k", (),
-        WarmStart("maskable_cvar_ppo", 400_000)),
+        warm_start=WarmStart("maskable_cvar_ppo", 400_000), row="maze_paper_guard_masked"),
     # The twenty-second session's: the same pipeline on the reference guard (both guards share the two YAML rows).
-    Arm("cvar_ppo_400k_reference", "maze_reference_guard_masked", "cvar_ppo_400k_paper's pipeline on the reference "
+    Arm("cvar_ppo_400k_reference", "cvar_ppo_400k_paper's pipeline on the reference "
         "guard: masked CVaR-PPO for the first 400k steps, then the row for the other 600k", (),
-        WarmStart("maskable_cvar_ppo", 400_000)),
+        warm_start=WarmStart("maskable_cvar_ppo", 400_000), row="maze_reference_guard_masked"),
     # The twenty-third session's (issue 41): the paper's own setting (unmasked, from scratch). At the same row the
     # paper's code reaches the guard-avoiding route with its cap near -4 and a batch CVaR near -7 (benchmarks/anchor.py,
     # results/anchor.md), where ours settles noisier (cap -9 to -13) or drifts onto the guard route late: the training
     # update is the first suspect, not the method.
-    Arm("reference_update_maze_unmasked", "maze_paper_guard", "the reference code's PPO update (rewards / 256, "
+    Arm("reference_update_maze_unmasked", "the reference code's PPO update (rewards / 256, "
         "advantages standardised over the rollout and recomputed every epoch, Huber value loss with weight 1) and "
         "PyTorch's default init, on the paper's own row",
-        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'")),
-    Arm("eps_maze_unmasked", "maze_paper_guard", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets "
-        "optimizer_kwargs), on the paper's own row", (_adam("1e-5", ortho=True),)),
+        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'"), row="maze_paper_guard"),
+    Arm("eps_maze_unmasked", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets "
+        "optimizer_kwargs), on the paper's own row", (_adam("1e-5", ortho=True),), row="maze_paper_guard"),
     # The twenty-fourth session's: the same update at the reference code's own guard, and on the masked row started
     # again from the paper's settings (its seven additions removed: eta 1 from a cap of 0 with half steps down, KL early
     # stopping, the late entropy penalty, minibatches with replacement, the advantage std floor).
-    Arm("reference_update_reference_unmasked", "maze_reference_guard", "reference_update_maze_unmasked at the "
+    Arm("reference_update_reference_unmasked", "reference_update_maze_unmasked at the "
         "reference code's own guard (its defaults: present w.p. 0.05, cost 64, first 32 steps penalised)",
-        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'")),
-    Arm("reference_update_maze_masked", "maze_paper_guard_masked", "the masked row started again from the paper's "
-        "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW),
+        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'"), row="maze_reference_guard"),
+    Arm("reference_update_maze_masked", "the masked row started again from the paper's "
+        "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW,
+        row="maze_paper_guard_masked"),
 ))  # fmt: skip
 
 
@@ -265,11 +203,11 @@ def collect(
         summary, curve = collect_runs(root / arm.name)
         if summary.empty:
             continue
-        threshold = ROWS[arm.row].threshold
+        row = arm.evaluation_row
         # The row's runs, and a warm-started arm's first stages (their own algorithm, told apart by ``algo``).
-        algos = {ROWS[arm.row].algo} | ({arm.warm_start.algo} if arm.warm_start is not None else set())
+        algos = {row.algo} | ({arm.warm_start.algo} if arm.warm_start is not None else set())
         summary = summary[summary["algo"].isin(algos)]
-        summaries.append(summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= threshold))
+        summaries.append(summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= row.threshold))
         curve = curve[curve["algo"].isin(algos)] if "algo" in curve.columns else curve
         curves.append(curve.assign(arm=arm.name)[["arm", "algo", "seed", "update", "env_steps", "batch_cvar"]])
     columns = ["arm", "row", "env", "algo", "variant", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar"]
@@ -293,7 +231,7 @@ def collect(
     summary = in_order(joined(old[keep], fresh), ["seed"])
     curves = joined(old_curves[keep_curves], fresh_curves)
     if not curves.empty:  # curves recorded before the column: the arm's row's algorithm
-        row_algo = curves["arm"].map(lambda name: ROWS[ARMS[name].row].algo if name in ARMS else None)
+        row_algo = curves["arm"].map(lambda name: ARMS[name].evaluation_row.algo if name in ARMS else None)
         curves["algo"] = curves["algo"].fillna(row_algo) if "algo" in curves.columns else row_algo
         curves = curves[["arm", "algo", *[c for c in curves.columns if c not in ("arm", "algo")]]]
     return summary, in_order(curves, ["algo", "seed", "update"])

@@ -7,6 +7,7 @@ import pytest
 
 from benchmarks.evaluation import rows as evaluation_rows
 from benchmarks.studies import screen
+from benchmarks.studies.arms import WarmStart
 
 
 def _screens(arm: str, seeds: list[int], value: float) -> pd.DataFrame:
@@ -38,7 +39,7 @@ def test_a_warm_started_arm_continues_its_first_stage_for_the_rest_of_the_budget
     assert any("eps=1e-5" in item for item in first[first.index("-params") + 1 :])
     assert screen.ARMS["ff_eps_nomask"].runs(301)[0] is None
     with pytest.raises(ValueError, match=r"WarmStart n_timesteps must be in \(0, 100000\)"):
-        screen.WarmStart("cvar_ppo", 100_000).runs(evaluation_rows.ROWS["discrete_maze"], 301)
+        WarmStart("cvar_ppo", 100_000).runs(evaluation_rows.ROWS["discrete_maze"], 301)
 
 
 def test_collect_keeps_the_committed_record_of_runs_made_elsewhere(tmp_path: Path) -> None:
