@@ -36,7 +36,8 @@ from typing import Any
 from benchmarks.analysis.logs import RunLogs, discover
 from benchmarks.paths import RESULTS_DIR, RUNS_DIR, STUDY_DIR
 from benchmarks.runner.run import Run, is_done, run_one, yaml_rows
-from benchmarks.studies.study_arms import ARMS, RETIRED
+from benchmarks.studies.arms import Arm
+from benchmarks.studies.study_arms import ARMS
 from benchmarks.studies.study_params import SB3_OPTIONS, SB3_TRAINING
 from benchmarks.studies.study_report import write_tables
 
@@ -46,20 +47,20 @@ __all__ = ["arm_params", "config_mismatch", "main", "promote"]
 TRAINING_ALGOS = ("capped_ppo", "maskable_capped_ppo", "cvar_ppo", "maskable_cvar_ppo")
 
 
-def arm_params(arm: str) -> tuple[str, ...]:
+def arm_params(arm: Arm) -> tuple[str, ...]:
     """
-    :param arm: A key of :data:`ARMS`.
+    :param arm: An arm of the study (:data:`~benchmarks.studies.study_arms.ARMS`).
     :return: The RL Zoo ``-params`` items of the arm's runs: :data:`SB3_TRAINING`, then the arm's own items, with
         their ``training_options:`` items folded into one (each changes the fields it names, in order) and their
         ``callback:`` items into the last one, both at the end.
-    :raises ValueError: For an arm of :data:`~benchmarks.studies.study_arms.RETIRED`.
+    :raises ValueError: For a ``retired`` arm.
     """
-    if arm in RETIRED:
-        raise ValueError(f"arm {arm} cannot be run again: {RETIRED[arm]}")
+    if arm.retired is not None:
+        raise ValueError(f"arm {arm.name} cannot be run again: {arm.retired}")
     kept: list[str] = []
     fields: dict[str, Any] = {}
     callbacks = "[]"
-    for item in (*SB3_TRAINING, *ARMS[arm][1]):
+    for item in (*SB3_TRAINING, *arm.params):
         key, _, value = item.partition(":")
         if key == "training_options":
             fields.update(ast.literal_eval(value))
@@ -180,7 +181,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if not is_done(run, STUDY_DIR / arm)]  # fmt: skip
         print(f"study: {len(todo)} runs to do", flush=True)
         with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-            futures = {pool.submit(run_one, run, STUDY_DIR / arm, None, arm_params(arm)): (arm, run) for arm, run in todo}
+            futures = {
+                pool.submit(run_one, run, STUDY_DIR / arm, None, arm_params(ARMS[arm])): (arm, run) for arm, run in todo
+            }
             for finished, future in enumerate(as_completed(futures), 1):
                 arm, run = futures[future]
                 record = future.result()

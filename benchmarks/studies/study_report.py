@@ -307,7 +307,7 @@ def markdown(summary: pd.DataFrame) -> list[str]:
         for _, _, arm, values, hits, mean, half, seeds in sorted(rows):
             per_seed = ", ".join(f"{seed}: {value:.2f}" for seed, value in zip(seeds, values, strict=True))
             ci = f"{mean:.2f} ± {half:.2f}" if math.isfinite(half) else f"{mean:.2f}"
-            lines.append(f"| {arm} | {ARMS.get(arm, ('?',))[0]} | {hits}/{len(values)} | {ci} | {per_seed} |")
+            lines.append(f"| {arm} | {ARMS[arm].purpose if arm in ARMS else '?'} | {hits}/{len(values)} | {ci} | {per_seed} |")
         lines.append("")
     return lines
 

@@ -17,7 +17,7 @@ from stable_baselines3 import PPO
 
 from benchmarks.runner.run import yaml_rows
 from benchmarks.studies.study import arm_params, config_mismatch, promote
-from benchmarks.studies.study_arms import ARMS, RETIRED
+from benchmarks.studies.study_arms import ARMS
 from benchmarks.studies.study_report import (
     STUDY_COLUMNS,
     TARGETS,
@@ -49,28 +49,35 @@ def test_arm_params_name_real_constructor_arguments() -> None:
     known = {*inspect.signature(PPO).parameters, "training_options", "callback"}
     known |= set(CapArguments.defaults())
     known.add("n_timesteps")  # RL Zoo's budget key (a diagnosis arm's), which it takes out before the constructor
-    for name in ARMS:
-        if name in RETIRED:
+    for name, arm in ARMS.items():
+        if arm.retired is not None:
             with pytest.raises(ValueError, match=f"arm {name} cannot be run again"):
-                arm_params(name)
+                arm_params(arm)
             continue
-        for item in arm_params(name):
+        for item in arm_params(arm):
             key, _, value = item.partition(":")
             assert key in known, item
             if key == "training_options":
                 TrainingOptions(**ast.literal_eval(value))
 
 
-#: SHA-256 of the arms (names, order, descriptions, ``-params``) as JSON. A refactor must not change it; adding or
+#: SHA-256 of the arms (names, order, descriptions, ``-params``) as JSON, ``{name: [purpose, params]}`` (the shape
+#: the arms had before they were :class:`~benchmarks.studies.arms.Arm`). A refactor must not change it; adding or
 #: changing an arm does, on purpose: then update it with the change.
 ARMS_SHA256 = "a394d9ea1034ac60420b4aefbf38bf6f7fdc70e6599dedb80b6e8b61f9d1fe14"
 
 
 def test_arms_are_unchanged() -> None:
-    # Issue 43 wrote the arms in today's words (training_options items, entropy callbacks): same 76 arms, in the same
-    # order (the one --arms all runs), with the same RL Zoo command for every run.
-    digest = hashlib.sha256(json.dumps(ARMS, ensure_ascii=False).encode()).hexdigest()
+    # Issue 43 wrote the arms in today's words (training_options items, entropy callbacks), then made each an Arm:
+    # same 76 arms, in the same order (the one --arms all runs), with the same RL Zoo command for every run.
+    record = {name: [arm.purpose, list(arm.params)] for name, arm in ARMS.items()}
+    digest = hashlib.sha256(json.dumps(record, ensure_ascii=False).encode()).hexdigest()
     assert digest == ARMS_SHA256
+    assert all(name == arm.name and arm.row is None and arm.algo is None for name, arm in ARMS.items())
+    # The arms that name a setting the package no longer has (kept as the record, never run again).
+    retired = {name for name, arm in ARMS.items() if arm.retired is not None}
+    assert retired == {"rfk_ic_0_down_0.5_20k_late", "rfk_ic_0_down_0.5_300k", "eta_1_lin_lr_ep_10_5k_20k",
+                       "eta_1_lin_lr_ep_10_5k_20k_100k"}  # fmt: skip
 
 
 def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None:
@@ -85,7 +92,7 @@ def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None
     assert maze["training_options"] and maze["callback"] and betting["callback"]
 
     def parsed(arm: str, row: dict) -> dict:
-        return parser.parse_args(["-params", *arm_params(arm)]).params
+        return parser.parse_args(["-params", *arm_params(ARMS[arm])]).params
 
     for row in (maze, betting):
         plain = parsed("sb3_default", row)
