@@ -25,7 +25,6 @@ import resource
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,48 +32,69 @@ import pandas as pd
 
 from benchmarks.analysis.logs import read_monitor
 from benchmarks.paths import RESULTS_DIR
+from benchmarks.studies.arms import Arm
 from sb3_cvar import cvar
 from sb3_cvar.exact import optimal_cvar
 
 RESULTS = RESULTS_DIR / "variants.md"
 
 
-@dataclass(frozen=True)
-class Variant:
-    """One arm of a study: an RL Zoo algorithm and its ``-params`` overrides."""
-
-    name: str
-    algo: str
-    params: tuple[str, ...] = ()
-
-
-STUDIES: dict[str, tuple[str, float, tuple[Variant, ...]]] = {
+#: Study name -> (env id, CVaR level, its arms): each arm runs its ``algo``'s shipped YAML row with its ``params``.
+STUDIES: dict[str, tuple[str, float, tuple[Arm, ...]]] = {
     "dgm_stability": (
         "CappedGuardedMazeDiscrete-v0",
         0.2,
         (
-            Variant("paper", "capped_ppo"),
-            Variant("no advantage normalisation", "capped_ppo", ("normalize_advantage:False",)),
-            Variant("linear lr decay", "capped_ppo", ("learning_rate:'lin_1e-3'",)),
-            Variant(
+            Arm("paper", "the paper's settings: the optimal route is reached, then often lost", algo="capped_ppo"),
+            Arm(
+                "no advantage normalisation",
+                "SB3's per-minibatch advantage standardisation off",
+                ("normalize_advantage:False",),
+                algo="capped_ppo",
+            ),
+            Arm(
+                "linear lr decay",
+                "learning rate 1e-3 decayed linearly to 0: smaller steps late, once the route is found",
+                ("learning_rate:'lin_1e-3'",),
+                algo="capped_ppo",
+            ),
+            Arm(
                 "linear lr decay, no advantage normalisation",
-                "capped_ppo",
+                "both changes together",
                 ("learning_rate:'lin_1e-3'", "normalize_advantage:False"),
+                algo="capped_ppo",
             ),
         ),
     ),
     "av_masking": (
         "CappedAutonomousVehicle-v0",
         0.05,
-        (Variant("paper (no masking)", "capped_ppo"), Variant("invalid-action masking", "maskable_capped_ppo")),
+        (
+            Arm("paper (no masking)", "the paper's env: a move off the grid waits out the steps for free", algo="capped_ppo"),
+            Arm(
+                "invalid-action masking",
+                "moves off the grid masked, as in the paper's reference code",
+                algo="maskable_capped_ppo",
+            ),
+        ),
     ),
     "av_n_envs": (
         "CappedAutonomousVehicle-v0",
         0.05,
         (
-            Variant("1 env x 1000 steps", "maskable_capped_ppo", ("n_envs:1", "n_steps:1000")),
-            Variant("4 envs x 250 steps (YAML)", "maskable_capped_ppo"),
-            Variant("20 envs x 50 steps", "maskable_capped_ppo", ("n_envs:20", "n_steps:50")),
+            Arm(
+                "1 env x 1000 steps",
+                "one env copy, as the paper's code",
+                ("n_envs:1", "n_steps:1000"),
+                algo="maskable_capped_ppo",
+            ),
+            Arm("4 envs x 250 steps (YAML)", "the shipped YAML row", algo="maskable_capped_ppo"),
+            Arm(
+                "20 envs x 50 steps",
+                "20 env copies at the same steps per update: faster, with the same curves?",
+                ("n_envs:20", "n_steps:50"),
+                algo="maskable_capped_ppo",
+            ),
         ),
     ),
 }
@@ -86,11 +106,20 @@ def slug(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name).strip("_")
 
 
-def train(runs_dir: Path, study: str, variant: Variant, seed: int, existing_only: bool = False) -> Path | None:
+def train(runs_dir: Path, study: str, variant: Arm, seed: int, existing_only: bool = False) -> Path | None:
     """
-    :return: The RL Zoo run folder of (study, variant, seed), training it first if needed (with ``existing_only``:
-        ``None`` instead of training).
+    The RL Zoo run folder of (study, variant, seed), training it first if needed.
+
+    :param runs_dir: Root of the studies' runs.
+    :param study: A key of :data:`STUDIES`.
+    :param variant: One of the study's arms (its ``algo`` set).
+    :param seed: The seed.
+    :param existing_only: Return ``None`` instead of training a run that is not there.
+    :return: The run folder, or ``None`` (``existing_only`` and no run).
+    :raises ValueError: For an arm without an ``algo``.
     """
+    if variant.algo is None:
+        raise ValueError(f"variant {variant.name!r} names no algorithm")
     env_id = STUDIES[study][0]
     folder = runs_dir / study / slug(variant.name) / f"seed_{seed}"
     pattern = f"{variant.algo}/{env_id}_*/{env_id}.zip"
