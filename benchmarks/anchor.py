@@ -8,8 +8,10 @@ cap applied to that batch and the fraction of the batch's episodes that touched 
 not): the guard route. The question it answers: does Return Capping commit to the guard route early in the paper's
 code too, or only in ours?
 
-- **ours**: ``python -m rl_zoo3.train --algo capped_ppo --env CappedGuardedMaze-v0 --seed S`` (the shipped YAML row,
-  nothing added; the reference guard adds ``--env-kwargs penalty_steps:32 guard_prob:0.05 fixed_guard_cost:64.0``),
+- **ours**: ``python -m rl_zoo3.train --algo capped_ppo --env CappedGuardedMaze-v0 --seed S --conf-file
+  benchmarks/anchor_row.yml`` (the paper's row through SB3's PPO update, nothing added, pinned in that file: it was
+  the shipped row when the anchor began; the reference guard adds ``--env-kwargs penalty_steps:32 guard_prob:0.05
+  fixed_guard_cost:64.0``),
   with :class:`UpdateLog` as its callback (it reads the infos and the cap; training is unchanged).
 - **reference**: the paper's code (``HarryMJMead/cvar-return-capping``, a clone outside this repository, run in its
   own venv: ``../shared/notes/reference_code.md``), ``main.py`` with the overrides of :func:`reference_command`; its
@@ -51,6 +53,7 @@ from sb3_cvar.common.risk import cvar
 
 __all__ = [
     "GUARDS",
+    "OUR_ROW",
     "UpdateLog",
     "collect",
     "main",
@@ -71,6 +74,8 @@ COMMIT_FRACTION = 0.5
 EARLY_UPDATES = 20
 #: The paper's reward normalisation (the reference code's returns and caps are in /256 units).
 REFERENCE_SCALE = 256.0
+#: Our side's row: the paper's appendix row through SB3's PPO update (RL Zoo ``--conf-file``).
+OUR_ROW = Path(__file__).with_name("anchor_row.yml")
 CURVE_COLUMNS = ["update", "env_steps", "n_episodes", "batch_cvar", "cap", "guard_fraction"]
 
 #: Per guard variant: our env's ``--env-kwargs`` and the reference code's ``env.`` overrides of its
@@ -159,7 +164,7 @@ def run_dir(side: str, guard: str, seed: int, root: Path | None = None) -> Path:
 
 def our_command(guard: str, seed: int, directory: Path) -> list[str]:
     """
-    RL Zoo's command for our side: the shipped ``capped_ppo`` row, unmasked, with :class:`UpdateLog`.
+    RL Zoo's command for our side: the paper's row (:data:`OUR_ROW`), unmasked, with :class:`UpdateLog`.
 
     :param guard: A key of :data:`GUARDS`.
     :param seed: The seed.
@@ -168,6 +173,7 @@ def our_command(guard: str, seed: int, directory: Path) -> list[str]:
     callback = f"callback:[{{'benchmarks.anchor.UpdateLog': {{'path': {str(directory / 'updates.csv')!r}}}}}]"
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "capped_ppo", "--env", ENV_ID, "--seed", str(seed)]
     cmd += ["-f", str(directory), "--eval-freq", "-1", "--vec-env", "dummy", "--num-threads", "1"]
+    cmd += ["--conf-file", str(OUR_ROW.relative_to(REPO_ROOT))]  # run from the repository's root
     env_kwargs = GUARDS[guard]["ours"]
     if env_kwargs:
         cmd += ["--env-kwargs", *(f"{key}:{value}" for key, value in env_kwargs)]

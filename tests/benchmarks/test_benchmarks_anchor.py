@@ -9,11 +9,15 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_cvar  # noqa: F401  (registers the environments)
 from benchmarks.anchor import (
     CURVE_COLUMNS,
+    ENV_ID,
+    OUR_ROW,
+    REFERENCE_SCALE,
     UpdateLog,
     commit_update,
     our_command,
@@ -22,6 +26,7 @@ from benchmarks.anchor import (
     summarise,
     table,
 )
+from benchmarks.paths import REPO_ROOT
 from sb3_cvar import CappedPPO
 from sb3_cvar.common.risk import cvar
 
@@ -135,6 +140,21 @@ def test_both_sides_run_the_same_row_on_the_same_variant(tmp_path: Path) -> None
     assert f"minimum_return_cap={-151 / 256}" in theirs and f"initial_return_cap={-151 / 256}" in theirs
     assert {"env.guard_prob=0.2", "env.rand_cost=True", "env.guard_cost=2", "env.deduction_limit=161"} <= set(theirs)
     assert not any(item.startswith("env.") and "=" in item for item in reference_command("reference", 7, tmp_path))
+
+
+def test_our_side_is_pinned_to_the_same_appendix_row_as_the_reference_command(tmp_path: Path) -> None:
+    ours = our_command("paper", 7, tmp_path)
+    assert REPO_ROOT / ours[ours.index("--conf-file") + 1] == OUR_ROW
+    row = yaml.safe_load(OUR_ROW.read_text())[ENV_ID]
+    theirs = dict(item.split("=", 1) for item in reference_command("paper", 7, tmp_path) if "=" in item)
+    assert row["n_envs"] * row["n_steps"] == int(theirs["policy.frames_per_batch"])
+    assert row["n_epochs"] == int(theirs["policy.epochs_per_batch"])
+    assert row["batch_size"] == int(theirs["policy.sub_batch_size"])
+    assert row["learning_rate"] == float(theirs["policy.lr"]) and row["ent_coef"] == float(theirs["policy.entropy_eps"])
+    assert row["n_timesteps"] == float(theirs["num_steps"]) and row["cvar_alpha"] == float(theirs["cap_alpha"])
+    assert row["cap_eta"] == float(theirs["cap_tau"])
+    assert row["min_cap"] == float(theirs["minimum_return_cap"]) * REFERENCE_SCALE
+    assert set(row) & {"training_options", "vf_coef", "target_kl", "callback", "initial_cap"} == set()  # nothing added
 
 
 def test_collect_reads_both_sides_and_keeps_recorded_runs_whose_folders_are_elsewhere(tmp_path: Path) -> None:
