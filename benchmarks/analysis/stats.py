@@ -1,4 +1,4 @@
-"""The paper's metric and the statistics over seeds: batch CVaR per update, t-intervals, optimum thresholds.
+"""The paper's metric and the statistics over seeds: batch CVaR per update, t- and Wilson intervals, optimum thresholds.
 
 Pure functions of arrays and tables (unit-tested on synthetic monitor files), plus the exact optimum of an env
 from :mod:`sb3_cvar.exact`. See :mod:`benchmarks.analysis.metrics` for the choices made where the paper is silent.
@@ -29,6 +29,7 @@ __all__ = [
     "steps_to_threshold",
     "t_interval",
     "update_index",
+    "wilson_interval",
 ]
 
 #: The CVaR level the paper reports for each env (all algorithms, PPO included, are scored at this α).
@@ -145,6 +146,25 @@ def t_interval(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -
         return mean, math.nan
     half = float(stats.t.ppf(0.5 + confidence / 2, sample.size - 1) * sample.std(ddof=1) / math.sqrt(sample.size))
     return mean, half
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """
+    Wilson score interval of a binomial proportion (Wilson 1927), ``(nan, nan)`` for ``n == 0``.
+
+    :param successes: Successes.
+    :param n: Trials.
+    :param confidence: Coverage.
+    """
+    if n == 0:
+        return math.nan, math.nan
+    from scipy import stats
+
+    z = float(stats.norm.ppf(0.5 + confidence / 2))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def reach_threshold(optimum: float, fraction: float = 0.9) -> float:

@@ -1,7 +1,12 @@
-"""Per-run summary rows and per-update curves of the grid's runs, and their aggregates over seeds.
+"""Per-run summary rows and per-update curves of runs, and the statistics of a line over its seeds.
 
-Reads the runs with :mod:`benchmarks.analysis.logs` and scores them with :mod:`benchmarks.analysis.stats`; compares with the
-paper's figures and the paper's own code (``PAPER_REFERENCE``, ``PAPER_CODE_REFERENCE``).
+Every source goes through the same two steps: :func:`analyse_run` turns one run's logs into its summary row and
+curve (the grid's runs here, :func:`collect`; the blocks' in :mod:`benchmarks.evaluation.collect`; the screens' and the
+study's through :func:`collect`), and :func:`over_seeds` turns one line's per-run rows into its statistics over seeds
+(the grid's :func:`aggregate`, the blocks' headline :func:`benchmarks.evaluation.table.summarise`, the study's and the
+screens' tables). Reads the runs with :mod:`benchmarks.analysis.logs` and scores them with
+:mod:`benchmarks.analysis.stats`; compares with the paper's figures and the paper's own code (``PAPER_REFERENCE``,
+``PAPER_CODE_REFERENCE``).
 """
 
 from __future__ import annotations
@@ -9,6 +14,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +30,7 @@ from benchmarks.analysis.stats import (
     route_threshold,
     steps_to_threshold,
     t_interval,
+    wilson_interval,
 )
 from benchmarks.paths import RUNS_DIR
 from sb3_cvar.common.risk import cvar
@@ -37,10 +44,12 @@ __all__ = [
     "PAPER_VARIANT",
     "RUN_KEY",
     "SUMMARY_COLUMNS",
+    "SeedStats",
     "aggregate",
     "analyse_run",
     "collect",
     "merge_rows",
+    "over_seeds",
     "read_committed",
 ]
 
@@ -161,20 +170,79 @@ def collect(runs_dir: Path = RUNS_DIR, include_unfinished: bool = False) -> tupl
     return summary, curve_frame
 
 
+@dataclass(frozen=True)
+class SeedStats:
+    """
+    One line of a table over seeds (:func:`over_seeds`): a per-run value's mean and 95% t-interval, the per-seed
+    values, and the seeds counted as a success.
+
+    :param n: Runs of the line.
+    :param mean: Mean of the value over its runs (NaN values left out; NaN when none is left).
+    :param ci95: Half-width of the mean's 95% Student-t interval (NaN with fewer than two values).
+    :param values: Per-run values, in the runs' order.
+    :param seeds: The runs' seeds, in the same order.
+    :param successes: Runs counted as a success (0 without a success column).
+    :param judged: Runs with a success verdict (not NaN; 0 without a success column).
+    """
+
+    n: int
+    mean: float
+    ci95: float
+    values: tuple[float, ...]
+    seeds: tuple[int, ...]
+    successes: int = 0
+    judged: int = 0
+
+    @property
+    def wilson(self) -> tuple[float, float]:
+        """The 95% Wilson interval of ``successes / judged`` (``(nan, nan)`` when no run is judged)."""
+        return wilson_interval(self.successes, self.judged)
+
+    def per_seed(self, digits: int = 2, with_seeds: bool = False) -> str:
+        """
+        :param digits: Decimals of each value.
+        :param with_seeds: Name each value's seed (``"300: -4.00, 301: -38.00"``) instead of listing the values alone
+            (``"-4.00 -38.00"``).
+        :return: The per-run values as one table cell.
+        """
+        if with_seeds:
+            return ", ".join(f"{seed}: {value:.{digits}f}" for seed, value in zip(self.seeds, self.values, strict=True))
+        return " ".join(f"{value:.{digits}f}" for value in self.values)
+
+
+def over_seeds(runs: pd.DataFrame, value: str, success: str | None = None) -> SeedStats:
+    """
+    The statistics of one line over its seeds, whatever the source of its per-run rows: a block's runs
+    (``evaluation.csv``), the grid's selection runs (``summary.csv``), the study's (``study.csv``) or a screen's
+    (``screens.csv``).
+
+    :param runs: The line's per-run rows (one per seed, with a ``seed`` column), in the order to list them.
+    :param value: The per-run column to average (e.g. ``last10_batch_cvar``).
+    :param success: A per-run column of success verdicts to count (NaN: not judged); ``None``: none.
+    """
+    values = runs[value].to_numpy(dtype=float)
+    mean, half = t_interval(values)
+    seeds = tuple(int(seed) for seed in runs["seed"]) if "seed" in runs.columns else ()
+    successes = judged = 0
+    if success is not None:
+        verdicts = runs[success].dropna()
+        successes, judged = int(verdicts.astype(bool).sum()), len(verdicts)
+    return SeedStats(len(runs), mean, half, tuple(float(v) for v in values), seeds, successes, judged)
+
+
 def aggregate(summary: pd.DataFrame) -> pd.DataFrame:
     """
-    Per (env, algo, variant): seeds, final batch CVaR mean and 95% t-interval, seeds reaching the optimum, median
-    steps to 90% of it, env steps/s per core, and the paper's reference (on the variant its figure shows:
-    ``PAPER_VARIANT``, else the default).
+    Per (env, algo, variant) of the grid's selection runs (:func:`over_seeds` of each): seeds, final batch CVaR mean
+    and 95% t-interval, seeds reaching the optimum, median steps to 90% of it, env steps/s per core, and the paper's
+    reference (on the variant its figure shows: ``PAPER_VARIANT``, else the default).
 
     :param summary: Per-run summary rows.
     """
     rows = []
     for (env, algo, variant), group in summary.groupby(["env", "algo", "variant"], sort=True):
-        mean, half = t_interval(group["final_batch_cvar"])
-        eval_mean, eval_half = t_interval(group["final_eval_cvar"])
-        last_mean, last_half = t_interval(group["last10_batch_cvar"])
-        reached = group["reached_optimum"].dropna()
+        final = over_seeds(group, "final_batch_cvar", success="reached_optimum")
+        last = over_seeds(group, "last10_batch_cvar")
+        evaluated = over_seeds(group, "final_eval_cvar")
         steps = group["steps_to_90pct"].dropna()
         rows.append(
             {
@@ -183,15 +251,15 @@ def aggregate(summary: pd.DataFrame) -> pd.DataFrame:
                 "variant": variant,
                 "min_cap": group["min_cap"].iloc[0],
                 "alpha": group["alpha"].iloc[0],
-                "n_seeds": len(group),
-                "final_batch_cvar_mean": mean,
-                "final_batch_cvar_ci95": half,
-                "last10_batch_cvar_mean": last_mean,
-                "last10_batch_cvar_ci95": last_half,
-                "final_eval_cvar_mean": eval_mean,
-                "final_eval_cvar_ci95": eval_half,
+                "n_seeds": final.n,
+                "final_batch_cvar_mean": final.mean,
+                "final_batch_cvar_ci95": final.ci95,
+                "last10_batch_cvar_mean": last.mean,
+                "last10_batch_cvar_ci95": last.ci95,
+                "final_eval_cvar_mean": evaluated.mean,
+                "final_eval_cvar_ci95": evaluated.ci95,
                 "optimum": group["optimum"].iloc[0],
-                "seeds_reaching_optimum": f"{int(reached.astype(bool).sum())}/{len(reached)}" if len(reached) else "",
+                "seeds_reaching_optimum": f"{final.successes}/{final.judged}" if final.judged else "",
                 "median_steps_to_90pct": float(steps.median()) if len(steps) else math.nan,
                 "steps_per_s_per_core": float(group["steps_per_s"].mean()),
                 "steps_per_cpu_s": float(group["steps_per_cpu_s"].mean()),

@@ -1,4 +1,8 @@
-"""The headline table of the fresh-seed blocks: per row, its latest block's success fraction (Wilson) and mean (t)."""
+"""The headline table of the fresh-seed blocks: per row, its latest block's success fraction (Wilson) and mean (t).
+
+Each row's block goes through :func:`benchmarks.analysis.summary.over_seeds`, the statistics over seeds every table
+of ``RESULTS.md`` uses (the selection runs' too).
+"""
 
 from __future__ import annotations
 
@@ -8,29 +12,10 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from benchmarks.analysis.stats import t_interval
+from benchmarks.analysis.summary import over_seeds
 from benchmarks.evaluation.rows import FIGURE_LINE, ROWS
 
-__all__ = ["format_mean", "headline_markdown", "summarise", "wilson_interval"]
-
-
-def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """
-    Wilson score interval of a binomial proportion (Wilson 1927), ``(nan, nan)`` for ``n == 0``.
-
-    :param successes: Successes.
-    :param n: Trials.
-    :param confidence: Coverage.
-    """
-    if n == 0:
-        return math.nan, math.nan
-    from scipy import stats
-
-    z = float(stats.norm.ppf(0.5 + confidence / 2))
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+__all__ = ["format_mean", "headline_markdown", "summarise"]
 
 
 def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFrame:
@@ -48,10 +33,9 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
             continue
         latest = evaluation[(evaluation["row"] == name) & (evaluation["block"] == blocks[-1])]
         done = latest[latest["status"] == "done"]
-        values = done["last10_batch_cvar"].to_numpy(dtype=float)
-        successes, n = int(done["success"].sum()), len(done)
-        low, high = wilson_interval(successes, n)
-        mean, half = t_interval(values)
+        line = over_seeds(done, "last10_batch_cvar", success="success")
+        successes, n, mean, half = line.successes, line.n, line.mean, line.ci95
+        low, high = line.wilson
         met = n == len(latest) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
         if row.min_mean is not None:
             met = met and mean >= row.min_mean
@@ -62,7 +46,7 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
             "row": name, "env": row.env, "algo": row.algo, "variant": row.run(0).variant, "block": blocks[-1],
             "runs_done": f"{n}/{len(latest)}", "criterion": row.criterion, "successes": successes, "n": n,
             "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
-            "mean_ci95": half, "per_seed": " ".join(f"{v:.2f}" for v in values), "target": row.target,
+            "mean_ci95": half, "per_seed": line.per_seed(), "target": row.target,
             "target_met": verdict,
             "exact_final_mean": float(np.nanmean(done["exact_cvar_final"])) if done["exact_cvar_final"].notna().any()
             else math.nan,

@@ -23,6 +23,7 @@ from pathlib import Path
 import pandas as pd
 
 from benchmarks.analysis.summary import collect as collect_runs
+from benchmarks.analysis.summary import over_seeds
 from benchmarks.evaluation.rows import FIRST_BLOCK, ROWS
 from benchmarks.paths import RESULTS_DIR, SCREEN_DIR
 from benchmarks.runner.run import is_done, run_one
@@ -258,9 +259,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary.to_csv(RESULTS_DIR / "screens.csv", index=False)
     curves.to_csv(RESULTS_DIR / "screen_curves.csv", index=False, float_format="%.4f")
     for (arm, row, algo), group in summary.groupby(["arm", "row", "algo"], sort=False):
-        values = " ".join(f"{v:.1f}" for v in group["last10_batch_cvar"])
+        line = over_seeds(group, "last10_batch_cvar", success="success")
         stage = "" if algo == ROWS[row].algo else f", first stage {algo}"
-        print(f"{arm} ({row}{stage}): {int(group['success'].sum())}/{len(group)} -- {values}")
+        print(f"{arm} ({row}{stage}): {line.successes}/{line.n} -- {line.per_seed(digits=1)}")
     return 0
 
 

@@ -15,8 +15,8 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.analysis.figures import SeedPanel, plot_seed_panels
-from benchmarks.analysis.stats import ENV_ALPHA, route_threshold, t_interval
-from benchmarks.analysis.summary import RUN_KEY, collect, merge_rows, read_committed
+from benchmarks.analysis.stats import ENV_ALPHA, route_threshold
+from benchmarks.analysis.summary import RUN_KEY, collect, merge_rows, over_seeds, read_committed
 from benchmarks.paths import RESULTS_DIR, STUDY_DIR
 from benchmarks.runner.run import Run
 from benchmarks.studies.study_arms import ARMS
@@ -300,14 +300,14 @@ def markdown(summary: pd.DataFrame) -> list[str]:
                   "| arm | what changes | seeds at target | mean ± 95% CI | per seed |", "|---|---|---|---|---|"]  # fmt: skip
         rows = []
         for arm, runs in group.groupby("arm"):
-            values = runs.sort_values("seed")["last10_batch_cvar"].to_numpy()
-            hits = int((values >= threshold).sum()) if math.isfinite(threshold) else 0
-            mean, half = t_interval(values)
-            rows.append((-hits, -mean, arm, values, hits, mean, half, runs.sort_values("seed")["seed"].tolist()))
-        for _, _, arm, values, hits, mean, half, seeds in sorted(rows):
-            per_seed = ", ".join(f"{seed}: {value:.2f}" for seed, value in zip(seeds, values, strict=True))
-            ci = f"{mean:.2f} ± {half:.2f}" if math.isfinite(half) else f"{mean:.2f}"
-            lines.append(f"| {arm} | {ARMS[arm].purpose if arm in ARMS else '?'} | {hits}/{len(values)} | {ci} | {per_seed} |")
+            runs = runs.sort_values("seed")
+            at_target = runs["last10_batch_cvar"] >= threshold if math.isfinite(threshold) else False
+            line = over_seeds(runs.assign(at_target=at_target), "last10_batch_cvar", success="at_target")
+            rows.append((-line.successes, -line.mean, arm, line))
+        for _, _, arm, line in sorted(rows, key=lambda row: row[:3]):
+            ci = f"{line.mean:.2f} ± {line.ci95:.2f}" if math.isfinite(line.ci95) else f"{line.mean:.2f}"
+            purpose = ARMS[arm].purpose if arm in ARMS else "?"
+            lines.append(f"| {arm} | {purpose} | {line.successes}/{line.n} | {ci} | {line.per_seed(with_seeds=True)} |")
         lines.append("")
     return lines
 

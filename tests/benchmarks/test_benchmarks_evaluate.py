@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from benchmarks import paths
+from benchmarks.analysis.stats import wilson_interval
 from benchmarks.evaluation import blocks
 from benchmarks.evaluation import collect as evaluation_collect
 from benchmarks.evaluation import rows as evaluation_rows
@@ -25,10 +26,10 @@ from benchmarks.runner import run as run_module
     [(9, 10, (0.5958, 0.9821)), (0, 10, (0.0, 0.2775)), (10, 10, (0.7225, 1.0)), (3, 10, (0.1078, 0.6032))],
 )
 def test_wilson_interval_matches_known_values(successes: int, n: int, expected: tuple[float, float]) -> None:
-    low, high = evaluation_table.wilson_interval(successes, n)
+    low, high = wilson_interval(successes, n)
     assert low == pytest.approx(expected[0], abs=1e-4)
     assert high == pytest.approx(expected[1], abs=1e-4)
-    assert all(math.isnan(v) for v in evaluation_table.wilson_interval(0, 0))
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
 
 
 def test_blocks_start_at_multiples_of_1000_and_never_on_selection_seeds() -> None:
