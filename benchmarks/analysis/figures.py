@@ -1,4 +1,9 @@
-"""Figures of the grid's curves: batch CVaR against env steps, mean and 95% band over seeds, one PNG per panel."""
+"""Figures of runs' curves: batch CVaR against env steps, mean and 95% band over seeds, one PNG per panel.
+
+:func:`plot_bands` draws every such panel, whatever the source of its curves: the grid's selection runs
+(:func:`plot_env`, ``curves.csv``) and the blocks (:func:`benchmarks.evaluation.paper_figures.plot_figure`,
+``evaluation_curves.csv``). :func:`plot_seed_panels` draws one line per seed instead (the study's figures).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +17,7 @@ import pandas as pd
 from benchmarks.analysis.stats import ENV_ALPHA, exact_optimum, t_interval
 from benchmarks.runner.run import CAPPED_ALGOS
 
-__all__ = ["ALGO_LABELS", "MASKED_ALGOS", "SeedPanel", "plot_env", "plot_seed_panels"]
+__all__ = ["ALGO_LABELS", "MASKED_ALGOS", "SeedPanel", "plot_bands", "plot_env", "plot_seed_panels"]
 
 ALGO_LABELS = {
     "capped_ppo": "Return Capping",
@@ -41,23 +46,55 @@ def _plot_band(ax: object, curves: pd.DataFrame, label: str) -> None:
     ax.fill_between(x, stats["mean"] - half, stats["mean"] + half, color=line.get_color(), alpha=0.2)  # type: ignore[attr-defined]
 
 
-def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
+def plot_bands(
+    bands: Sequence[tuple[str, pd.DataFrame]], env: str, title: str, path: Path, legend_fontsize: float = 8
+) -> Path:
     """
-    Figures of one env: algorithms compared (default variants), and Return Capping under its minimum caps.
+    One panel: per line, its mean batch CVaR over seeds against env steps with a 95% t-band, and the env's exact
+    optimum where it has one.
 
-    :param env: Env id.
-    :param curves: Per-update curves of all runs.
-    :param out_dir: Folder for the PNGs.
-    :return: The files written.
+    :param bands: ``(label, curves)`` per line, in the order drawn; the curves have ``seed``, ``env_steps`` and
+        ``batch_cvar`` (one row per run and update).
+    :param env: The env id (its CVaR level and exact optimum).
+    :param title: The panel's title.
+    :param path: The PNG to write.
+    :param legend_fontsize: The legend's font size.
+    :return: ``path``.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    env_curves = curves[curves["env"] == env]
     alpha = ENV_ALPHA.get(env, math.nan)
     optimum = exact_optimum(env, alpha) if math.isfinite(alpha) else math.nan
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for label, curves in bands:
+        _plot_band(ax, curves, label)
+    if math.isfinite(optimum):
+        ax.axhline(optimum, color="k", linestyle="--", linewidth=1, label=f"exact optimum {optimum:.3g}")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(f"CVaR$_{{{alpha:g}}}$ of the update's episodes")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=legend_fontsize)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
+    """
+    Figures of one env's grid runs (:func:`plot_bands`): algorithms compared (default variants), and Return Capping
+    under its minimum caps.
+
+    :param env: Env id.
+    :param curves: Per-update curves of all runs.
+    :param out_dir: Folder for the PNGs.
+    :return: The files written.
+    """
+    env_curves = curves[curves["env"] == env]
     written = []
     defaults = env_curves[env_curves["variant"] == "default"]
     masked = defaults["algo"].isin(MASKED_ALGOS)
@@ -69,26 +106,16 @@ def plot_env(env: str, curves: pd.DataFrame, out_dir: Path) -> list[Path]:
     for name, data, title in panels:
         if data.empty:
             continue
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
         by = "algo" if name != "min_caps" else ["algo", "min_cap"]
+        bands = []
         for key, group in data.groupby(by, sort=True):
             if name == "min_caps":
                 label = f"{ALGO_LABELS.get(key[0], key[0])}, min cap {key[1]:g}"
             else:
                 label = ALGO_LABELS.get(str(key), str(key))
-            _plot_band(ax, group, label)
-        if math.isfinite(optimum):
-            ax.axhline(optimum, color="k", linestyle="--", linewidth=1, label=f"exact optimum {optimum:.3g}")
-        ax.set_xlabel("env steps")
-        ax.set_ylabel(f"CVaR$_{{{alpha:g}}}$ of the update's episodes")
-        ax.set_title(f"{env}: {title}\n(mean ± 95% CI over seeds)", fontsize=10)  # two lines: long titles fit
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        path = out_dir / f"{env}_{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+            bands.append((label, group))
+        # Two lines: long titles fit.
+        written.append(plot_bands(bands, env, f"{env}: {title}\n(mean ± 95% CI over seeds)", out_dir / f"{env}_{name}.png"))
     return written
 
 

@@ -18,15 +18,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmarks.analysis.figures import _plot_band
-from benchmarks.analysis.stats import ENV_ALPHA, exact_optimum, steps_to_threshold, t_interval
+from benchmarks.analysis.figures import plot_bands
+from benchmarks.analysis.stats import steps_to_threshold, t_interval
 from benchmarks.evaluation.paper_figure_data import FIGURES, Line, PaperFigure
 from benchmarks.evaluation.rows import ROWS
 from benchmarks.evaluation.table import format_mean, summarise
 from benchmarks.paths import RESULTS_DIR
 
 __all__ = ["FIGURES", "Line", "PaperFigure", "agreement", "figure_table", "markdown", "plot_figure", "write"]
-
 
 
 def figure_table(figure: PaperFigure, headline: pd.DataFrame, evaluation: pd.DataFrame | None = None) -> pd.DataFrame:
@@ -85,9 +84,13 @@ def agreement(figure: PaperFigure, table: pd.DataFrame, curves: pd.DataFrame | N
         r.label for r in table.itertuples() if r.row in {line.row for line in about} and r.target_met == "(block unfinished)"
     ]  # fmt: skip
     if missing or unfinished:
-        return "Not comparable yet: " + "; ".join(
-            [*(f"{label} has no block" for label in missing), *(f"{label}'s block is unfinished" for label in unfinished)]
-        ) + "."
+        return (
+            "Not comparable yet: "
+            + "; ".join(
+                [*(f"{label} has no block" for label in missing), *(f"{label}'s block is unfinished" for label in unfinished)]
+            )
+            + "."
+        )
     order = {line.row: i for i, line in enumerate(about)}
     chosen = table[table["row"].isin(order)].sort_values("row", key=lambda rows: rows.map(order)).reset_index(drop=True)
     if figure.claim in ("lowest_best", "highest_best", "lowest_worst"):
@@ -145,7 +148,8 @@ def _insensitive(chosen: pd.DataFrame) -> str:
 
 def plot_figure(figure: PaperFigure, table: pd.DataFrame, curves: pd.DataFrame, out_dir: Path) -> Path | None:
     """
-    The figure's panel: batch CVaR against env steps, mean and 95% band over each line's block.
+    The figure's panel (:func:`benchmarks.analysis.figures.plot_bands`): batch CVaR against env steps, mean and 95%
+    band over each line's block.
 
     :param figure: The figure.
     :param table: :func:`figure_table`'s rows.
@@ -153,35 +157,12 @@ def plot_figure(figure: PaperFigure, table: pd.DataFrame, curves: pd.DataFrame, 
     :param out_dir: Folder of the PNG.
     :return: The PNG written (``None`` when no line has a curve yet).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    drawn = False
-    for r in table.itertuples():
-        line = _line_curves(r, curves)
-        if not line.empty:
-            _plot_band(ax, line, f"{r.label}, block {r.block}")
-            drawn = True
-    if not drawn:
-        plt.close(fig)
+    bands = [(f"{r.label}, block {r.block}", _line_curves(r, curves)) for r in table.itertuples()]
+    bands = [(label, line) for label, line in bands if not line.empty]
+    if not bands:
         return None
-    alpha = ENV_ALPHA.get(str(table.iloc[0]["env"]), math.nan)
-    optimum = exact_optimum(str(table.iloc[0]["env"]), alpha) if math.isfinite(alpha) else math.nan
-    if math.isfinite(optimum):
-        ax.axhline(optimum, color="k", linestyle="--", linewidth=1, label=f"exact optimum {optimum:.3g}")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel(f"CVaR$_{{{alpha:g}}}$ of the update's episodes")
-    ax.set_title(f"{figure.title}\n(mean ± 95% CI over the block's seeds)", fontsize=10)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out_dir / f"{figure.name}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    title = f"{figure.title}\n(mean ± 95% CI over the block's seeds)"
+    return plot_bands(bands, str(table.iloc[0]["env"]), title, out_dir / f"{figure.name}.png", legend_fontsize=7)
 
 
 def markdown(figure: PaperFigure, table: pd.DataFrame, image: Path | None, curves: pd.DataFrame | None = None) -> list[str]:
