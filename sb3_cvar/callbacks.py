@@ -32,6 +32,65 @@ __all__ = ["CVaREvalCallback", "EntropyCoefficientOnCVaR", "EntropyCoefficientSc
 EVALUATIONS_FILE = "cvar_evaluations.npz"
 
 
+def training_env_spec(training_env: VecEnv) -> gym.envs.registration.EnvSpec | None:
+    """
+    The registered spec of the training env's first copy (read with ``training_env.get_attr("spec")``).
+
+    :param training_env: The model's training env.
+    :return: The spec, or ``None`` if the env was not made from a registered id.
+    """
+    try:
+        spec = training_env.get_attr("spec", indices=[0])[0]
+    except (AttributeError, IndexError, NotImplementedError):
+        spec = None
+    if spec is None or not getattr(spec, "id", None):
+        return None
+    return spec
+
+
+def monitor_folder(training_env: VecEnv) -> str | None:
+    """
+    The folder of the training env's Monitor files (RL Zoo's run folder).
+
+    :param training_env: The model's training env.
+    :return: The folder, or ``None`` if the env's first copy writes no Monitor file.
+    """
+    try:
+        writer = training_env.get_attr("results_writer", indices=[0])[0]
+    except (AttributeError, IndexError, NotImplementedError):
+        writer = None
+    handler = getattr(writer, "file_handler", None)
+    if handler is None:
+        return None
+    return os.path.dirname(os.path.abspath(handler.name))
+
+
+def resolve_log_path(log_path: str | None, training_env: VecEnv, file_name: str, owner: str) -> str | None:
+    """
+    Where a callback saves its evaluations, its folder created: ``log_path`` if it ends with ``file_name``'s
+    suffix, else ``file_name`` in the folder ``log_path``; for ``log_path=None``, ``file_name`` beside the training
+    env's Monitor files (:func:`monitor_folder`), or nothing (with a warning) if there are none.
+
+    :param log_path: The file or folder given, or ``None``.
+    :param training_env: The model's training env.
+    :param file_name: The file's name in a folder (``cvar_evaluations.npz``, ``exact_cvar.csv``).
+    :param owner: The callback's name, for the warning.
+    :return: The file, or ``None`` for none.
+    """
+    if log_path is None:
+        folder = monitor_folder(training_env)
+        if folder is None:
+            warnings.warn(
+                f"{owner}: no log_path and no Monitor file to put it beside; evaluations are only logged", stacklevel=3
+            )
+            return None
+        log_path = os.path.join(folder, file_name)
+    elif not log_path.endswith(os.path.splitext(file_name)[1]):
+        log_path = os.path.join(log_path, file_name)
+    os.makedirs(os.path.dirname(os.path.abspath(log_path)), exist_ok=True)
+    return log_path
+
+
 class CVaREvalCallback(BaseCallback):
     """
     Every ``eval_freq`` env steps, run ``n_eval_episodes`` episodes on a separate env (by default
@@ -134,11 +193,8 @@ class CVaREvalCallback(BaseCallback):
         return f"eval/{kind}_{float(alpha)}"
 
     def _training_spec(self) -> gym.envs.registration.EnvSpec:
-        try:
-            spec = self.training_env.get_attr("spec", indices=[0])[0]
-        except (AttributeError, IndexError, NotImplementedError):
-            spec = None
-        if spec is None or not getattr(spec, "id", None):
+        spec = training_env_spec(self.training_env)
+        if spec is None:
             raise ValueError(
                 "CVaREvalCallback(eval_env=None) needs a training env made from a registered id (gym.make / make_vec_env) "
                 "to build its eval env from; pass eval_env explicitly"
@@ -159,16 +215,6 @@ class CVaREvalCallback(BaseCallback):
             env = VecNormalize(env, training=False, norm_reward=False)
         return env
 
-    def _default_log_path(self) -> str | None:
-        try:
-            writer = self.training_env.get_attr("results_writer", indices=[0])[0]
-        except (AttributeError, IndexError, NotImplementedError):
-            writer = None
-        handler = getattr(writer, "file_handler", None)
-        if handler is None:
-            return None
-        return os.path.join(os.path.dirname(os.path.abspath(handler.name)), EVALUATIONS_FILE)
-
     def _init_callback(self) -> None:
         if not isinstance(self.eval_env, VecEnv):
             with isolated_rng():  # building envs must not move the training run's random streams either
@@ -176,17 +222,7 @@ class CVaREvalCallback(BaseCallback):
         seed = self.seed if self.seed is not None else (None if self.model.seed is None else self.model.seed + 10_000)
         if seed is not None:
             self.eval_env.seed(seed)
-        if self.log_path is None:
-            self.log_path = self._default_log_path()
-            if self.log_path is None:
-                warnings.warn(
-                    "CVaREvalCallback: no log_path and no Monitor file to put it beside; evaluations are only logged",
-                    stacklevel=2,
-                )
-        elif not self.log_path.endswith(".npz"):
-            self.log_path = os.path.join(self.log_path, EVALUATIONS_FILE)
-        if self.log_path is not None:
-            os.makedirs(os.path.dirname(os.path.abspath(self.log_path)), exist_ok=True)
+        self.log_path = resolve_log_path(self.log_path, self.training_env, EVALUATIONS_FILE, "CVaREvalCallback")
         # Resume the schedule when learn() continues a model (reset_num_timesteps=False).
         self._next_eval = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
 
