@@ -1,35 +1,53 @@
-"""Callbacks: evaluation of a policy's return distribution on a separate env (CVaR and VaR at several levels), and
-the entropy-coefficient schedules of :mod:`sb3_cvar.entropy_schedules` (re-exported here for RL Zoo rows).
+"""Callbacks: evaluation of a policy's return distribution on a separate env (CVaR and VaR at several levels), its
+exact return distribution on the envs with a finite model, and the entropy-coefficient schedules of
+:mod:`sb3_cvar.entropy_schedules` (re-exported here for RL Zoo rows).
 
 The paper's metric is the CVaR of each training batch's own episodes (``rollout/cvar``). That metric mixes the
 policy's improvement with its exploration during the batch; :class:`CVaREvalCallback` gives the cleaner one: the
 CVaR of ``n_eval_episodes`` fresh episodes of the current (by default stochastic) policy, on its own env, computed
-by the package's one CVaR evaluation (:func:`sb3_cvar.common.evaluation.evaluate_cvar`).
+by the package's one CVaR evaluation (:func:`sb3_cvar.common.evaluation.evaluate_cvar`). On ``CappedBetting-v0``
+and ``CappedAutonomousVehicle-v0`` :class:`ExactCVaRCallback` gives it without sampling error: the exact CVaR of
+the current policy, from its exact return distribution (:func:`sb3_cvar.exact.return_distribution`).
 """
 
 from __future__ import annotations
 
+import csv
+import math
 import os
 import warnings
 from collections.abc import Sequence
+from numbers import Real
 from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_normalize
 
 from sb3_cvar.common.evaluation import default_eval_episodes, evaluate_cvar, evaluate_returns, isolated_rng
 from sb3_cvar.common.risk import check_alpha
+from sb3_cvar.common.validation import check_integer, check_number
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
 from sb3_cvar.entropy_schedules import EntropyCoefficientOnCVaR, EntropyCoefficientSchedule
+from sb3_cvar.exact.solve import CAPPED_ENV_IDS, finite_model, return_distribution
+from sb3_cvar.exact.solve import capped_optimum as solve_capped_optimum
 
 # Re-exported: evaluate_returns from sb3_cvar.common.evaluation, the entropy schedules from sb3_cvar.entropy_schedules.
-__all__ = ["CVaREvalCallback", "EntropyCoefficientOnCVaR", "EntropyCoefficientSchedule", "evaluate_returns"]
+__all__ = [
+    "CVaREvalCallback",
+    "EntropyCoefficientOnCVaR",
+    "EntropyCoefficientSchedule",
+    "ExactCVaRCallback",
+    "evaluate_returns",
+]
 
 #: File name of the evaluations when ``log_path`` is a folder or is found from the training env's Monitor.
 EVALUATIONS_FILE = "cvar_evaluations.npz"
+#: File name of :class:`ExactCVaRCallback`'s evaluations when its ``log_path`` is a folder or found likewise.
+EXACT_EVALUATIONS_FILE = "exact_cvar.csv"
 
 
 def training_env_spec(training_env: VecEnv) -> gym.envs.registration.EnvSpec | None:
@@ -290,3 +308,233 @@ class CVaREvalCallback(BaseCallback):
             var=np.array(self.evaluations_var, dtype=np.float64),
             mean=np.array([returns.mean() for returns in self.evaluations_returns], dtype=np.float64),
         )
+
+
+#: Columns of :class:`ExactCVaRCallback`'s CSV file (then ``capped_optimum`` with ``capped_optimum=True``).
+EXACT_COLUMNS: tuple[str, ...] = ("timesteps", "cap", "cvar", "cvar_greedy", "mean", "var", "capped_objective")
+
+
+def _check_flag(value: Any, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+class ExactCVaRCallback(BaseCallback):
+    """
+    At every ``every``-th rollout end, the exact return distribution of the current policy on the training env's
+    finite model (``CappedBetting-v0``, ``CappedAutonomousVehicle-v0``), by enumerating its outcome tree
+    (:func:`sb3_cvar.exact.return_distribution`): no episodes, no sampling error. Logged in the logger row of that
+    rollout (beside its ``rollout/cvar`` and ``rollout/cap``):
+
+    - ``exact/cvar``: the exact CVaR_α of the stochastic policy, the one that collected the rollout (the update that
+      follows it has not run yet); α is the model's ``cvar_alpha`` unless ``alpha`` is given;
+    - ``exact/cvar_greedy``: the same for the deterministic (mode) policy (``greedy=True``, the default);
+    - ``exact/mean`` and ``exact/var`` (VaR_α, the lower α-quantile) of the stochastic policy;
+    - for a capped model (a finite ``cap`` attribute, as ``CappedPPO``'s): ``exact/capped_objective``, E[min(R, C)]
+      of the stochastic policy at the cap C that this rollout's rewards were capped at (``rollout/cap``), the
+      objective the following update ascends; with ``capped_optimum=True`` also ``exact/capped_optimum``, its
+      maximum over all policies at that cap (:func:`sb3_cvar.exact.capped_optimum`'s ``capped_value``: a backward
+      induction, run once per distinct cap).
+
+    Each evaluation is also one row of a CSV file with the columns of :data:`EXACT_COLUMNS`: ``timesteps`` (the
+    model's ``num_timesteps`` at the rollout's end), ``cap``, ``cvar``, ``cvar_greedy``, ``mean``, ``var``,
+    ``capped_objective`` (then ``capped_optimum`` with ``capped_optimum=True``); a value that does not apply is
+    ``nan`` (``cap`` and ``capped_objective`` of an uncapped model, ``cvar_greedy`` with ``greedy=False``). The
+    policy left by the last update of ``learn()`` collects no rollout, so it is not evaluated here;
+    ``return_distribution(env_id, model)`` after training gives it.
+
+    The env id and keyword arguments are read from the training env (``training_env.get_attr("spec")``, as
+    :class:`CVaREvalCallback` does) unless ``env_id`` is given. The finite model produces the env's own
+    observations, so a training env whose wrappers change them (``VecNormalize`` normalising observations, frame
+    stacking) is refused when training starts, as is an env with no finite model. Training is the same with and
+    without this callback: the enumeration draws no random numbers (and runs inside
+    :func:`~sb3_cvar.common.evaluation.isolated_rng` regardless).
+
+    Cost: the stochastic policy's outcome tree holds every (state, return) node that a policy with positive action
+    probabilities reaches, so it is about the same size whatever the policy. Measured on CappedBetting-v0 with the
+    shipped ``net_arch=dict(pi=[256, 256], vf=[256, 256])``, one torch thread, on a 2-core machine with both cores
+    busy: 0.23-0.47 s of CPU per evaluation (median 0.35 s, stochastic and greedy together; the greedy tree is
+    tiny), about 2% of one update of the shipped row (20,000 env steps, ~17 s of CPU), hence ``every=1``;
+    ``capped_optimum=True`` adds ~0.8 s at each new cap. Measured likewise on CappedAutonomousVehicle-v0: ~8.6 s of
+    CPU per evaluation (a larger tree), the cost of ~16 updates of its shipped row (1,000 env steps, ~0.55 s of CPU
+    each); there ``every=100`` adds ~16%.
+
+    Usable from RL Zoo YAML with keyword arguments only, e.g.::
+
+        callback:
+          - sb3_cvar.callbacks.ExactCVaRCallback: {every: 5}
+
+    :param every: Evaluate at every this-many-th rollout end (an integer >= 1; rollouts counted from this
+        callback's first one).
+    :param alpha: The CVaR and VaR level, in ``(0, 1]``; ``None``: the model's ``cvar_alpha``.
+    :param greedy: Also evaluate the deterministic (mode) policy (``exact/cvar_greedy``).
+    :param capped_optimum: Also log ``exact/capped_optimum`` (capped models only).
+    :param log_path: The ``.csv`` file, or a folder for ``exact_cvar.csv`` in it; ``None``: ``exact_cvar.csv``
+        beside the training env's Monitor files (RL Zoo's run folder, beside its ``evaluations.npz``), or no file
+        (a warning says so) if there are none.
+    :param env_id: The registered env whose finite model is enumerated; ``None``: the training env's id.
+    :param env_kwargs: Its keyword arguments; ``None``: the training env's when ``env_id`` is ``None``, else none.
+    :param verbose: 1 prints each evaluation.
+    """
+
+    def __init__(
+        self,
+        every: int = 1,
+        alpha: float | None = None,
+        greedy: bool = True,
+        capped_optimum: bool = False,
+        log_path: str | os.PathLike | None = None,
+        env_id: str | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose=verbose)
+        self.every = cast(int, check_integer(every, "every", 1))
+        self.alpha_arg = None if alpha is None else check_number(alpha, "alpha", 0.0, 1.0, open_low=True, strings=False)
+        self.greedy = _check_flag(greedy, "greedy")
+        self.capped_optimum = _check_flag(capped_optimum, "capped_optimum")
+        if log_path is not None and not isinstance(log_path, (str, os.PathLike)):
+            raise ValueError(f"log_path must be a file or folder path, or None, got {log_path!r}")
+        self.log_path = None if log_path is None else os.fspath(log_path)
+        if env_id is not None and not isinstance(env_id, str):
+            raise ValueError(f"env_id must be a registered env id (a string) or None, got {env_id!r}")
+        if env_kwargs is not None and not isinstance(env_kwargs, dict):
+            raise ValueError(f"env_kwargs must be a dict of the env's keyword arguments or None, got {env_kwargs!r}")
+        self.env_id = env_id
+        self.env_kwargs: dict[str, Any] = dict(env_kwargs or {})
+        #: The CVaR level in use (``alpha``, or the model's ``cvar_alpha`` once training starts).
+        self.alpha = self.alpha_arg
+        self.columns = EXACT_COLUMNS + (("capped_optimum",) if self.capped_optimum else ())
+        #: One dict per evaluation, by CSV column.
+        self.evaluations: list[dict[str, float]] = []
+        self._n_rollouts = 0
+        self._csv_started = False
+        self._capped_optima: dict[float, float] = {}
+        self._observation_space: spaces.Space | None = None
+        if env_id is not None:
+            self._check_env()  # an env given here is checked here, not when training starts
+
+    def _check_env(self) -> None:
+        """Make the env (on its own random streams) and refuse one without a finite model."""
+        assert self.env_id is not None
+        with isolated_rng():
+            try:
+                model, env = finite_model(self.env_id, self.env_kwargs)
+            except gym.error.Error as error:
+                raise ValueError(f"ExactCVaRCallback: cannot make the env {self.env_id!r}: {error}") from error
+            env.close()
+        if model is None:
+            raise ValueError(
+                f"ExactCVaRCallback: {self.env_id} has no finite model, so its exact return distribution cannot be "
+                f"computed; supported: {', '.join(CAPPED_ENV_IDS)}"
+            )
+        self._observation_space = env.observation_space
+
+    def _init_callback(self) -> None:
+        if self._observation_space is None:
+            spec = training_env_spec(self.training_env)
+            if spec is None:
+                raise ValueError(
+                    "ExactCVaRCallback needs a training env made from a registered id (gym.make / make_vec_env) to "
+                    f"know which finite model to enumerate, or env_id= (supported: {', '.join(CAPPED_ENV_IDS)})"
+                )
+            self.env_id = spec.id
+            self.env_kwargs = dict(spec.kwargs or {})
+            self.env_kwargs.pop("render_mode", None)
+            registered = gym.spec(spec.id).max_episode_steps if spec.id in gym.registry else None
+            if spec.max_episode_steps != registered:  # a time limit given to gym.make: the model checks it
+                self.env_kwargs["max_episode_steps"] = spec.max_episode_steps
+            self._check_env()
+        assert self._observation_space is not None
+        model_space, space = self.model.observation_space, self._observation_space
+        if type(model_space) is not type(space) or model_space.shape != space.shape:
+            raise ValueError(
+                f"ExactCVaRCallback: the model's observation space {model_space} is not {self.env_id}'s own {space}; "
+                "the finite model produces the env's own observations, so wrappers that change them are not supported"
+            )
+        vec_normalize = unwrap_vec_normalize(self.training_env)
+        if vec_normalize is not None and vec_normalize.norm_obs:
+            raise ValueError(
+                "ExactCVaRCallback: the training env's VecNormalize normalises observations, but the finite model "
+                f"produces {self.env_id}'s raw observations; use VecNormalize(..., norm_obs=False) or no VecNormalize"
+            )
+        if self.alpha_arg is None:
+            cvar_alpha = getattr(self.model, "cvar_alpha", None)
+            if cvar_alpha is None:
+                raise ValueError(
+                    f"ExactCVaRCallback: {type(self.model).__name__} has no cvar_alpha; pass alpha (a number in (0, 1])"
+                )
+            self.alpha = check_number(cvar_alpha, "the model's cvar_alpha", 0.0, 1.0, open_low=True)
+        self.log_path = resolve_log_path(self.log_path, self.training_env, EXACT_EVALUATIONS_FILE, "ExactCVaRCallback")
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self._n_rollouts += 1
+        if self._n_rollouts % self.every == 0:
+            self.evaluate()
+
+    def current_cap(self) -> float | None:
+        """
+        :return: The model's cap ``C`` if it has a finite one (a capped model), else ``None``.
+        """
+        cap = getattr(self.model, "cap", None)
+        if isinstance(cap, Real) and not isinstance(cap, bool) and math.isfinite(cap):
+            return float(cap)
+        return None
+
+    def evaluate(self) -> dict[str, float]:
+        """
+        Evaluate the current policy now: log, print (``verbose >= 1``) and save one row.
+
+        :return: The logged values, by logger key.
+        """
+        assert self.env_id is not None and self.alpha is not None, (
+            "the callback is not initialised (call init_callback(model) first)"
+        )
+        alpha, cap = self.alpha, self.current_cap()
+        with isolated_rng():  # the enumeration draws no random numbers; whatever it calls, training's streams stay
+            returns = return_distribution(self.env_id, self.model, False, **self.env_kwargs)
+            greedy = return_distribution(self.env_id, self.model, True, **self.env_kwargs) if self.greedy else None
+            optimum = None
+            if self.capped_optimum and cap is not None:
+                if cap not in self._capped_optima:
+                    self._capped_optima[cap] = solve_capped_optimum(self.env_id, cap, **self.env_kwargs).capped_value
+                optimum = self._capped_optima[cap]
+        values = {"exact/cvar": returns.cvar(alpha), "exact/mean": returns.mean, "exact/var": returns.var(alpha)}
+        if greedy is not None:
+            values["exact/cvar_greedy"] = greedy.cvar(alpha)
+        if cap is not None:
+            values["exact/capped_objective"] = returns.capped_mean(cap)
+        if optimum is not None:
+            values["exact/capped_optimum"] = optimum
+        for key, value in values.items():
+            self.logger.record(key, value)
+        nan = float("nan")
+        row = {column: values.get(f"exact/{column}", nan) for column in self.columns}
+        row["timesteps"], row["cap"] = self.num_timesteps, nan if cap is None else cap
+        self.evaluations.append(row)
+        if self.log_path is not None:
+            self._append_row(row)
+        if self.verbose >= 1:
+            stats = [f"CVaR_{alpha:g}={values['exact/cvar']:.4g}"]
+            if greedy is not None:
+                stats.append(f"greedy CVaR_{alpha:g}={values['exact/cvar_greedy']:.4g}")
+            stats += [f"VaR_{alpha:g}={values['exact/var']:.4g}", f"mean={values['exact/mean']:.4g}"]
+            if cap is not None:
+                stats.append(f"E[min(R, {cap:.4g})]={values['exact/capped_objective']:.4g}")
+            if optimum is not None:
+                stats.append(f"(optimum {optimum:.4g})")
+            print(f"Exact num_timesteps={self.num_timesteps}: {', '.join(stats)}")
+        return values
+
+    def _append_row(self, row: dict[str, float]) -> None:
+        assert self.log_path is not None
+        with open(self.log_path, "a" if self._csv_started else "w", newline="") as file:
+            writer = csv.writer(file)
+            if not self._csv_started:
+                writer.writerow(self.columns)
+            writer.writerow([row[column] for column in self.columns])
+        self._csv_started = True
