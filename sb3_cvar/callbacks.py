@@ -337,7 +337,7 @@ class ExactCVaRCallback(BaseCallback):
       maximum over all policies at that cap (:func:`sb3_cvar.exact.capped_optimum`'s ``capped_value``: a backward
       induction, run once per distinct cap).
 
-    Each evaluation is also one row of a CSV file with the columns of :data:`EXACT_COLUMNS`: ``timesteps`` (the
+    Each evaluation is also one row of a CSV file, with the columns of ``EXACT_COLUMNS``: ``timesteps`` (the
     model's ``num_timesteps`` at the rollout's end), ``cap``, ``cvar``, ``cvar_greedy``, ``mean``, ``var``,
     ``capped_objective`` (then ``capped_optimum`` with ``capped_optimum=True``); a value that does not apply is
     ``nan`` (``cap`` and ``capped_objective`` of an uncapped model, ``cvar_greedy`` with ``greedy=False``). The
