@@ -25,7 +25,15 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_normalize
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecEnvWrapper,
+    VecNormalize,
+    sync_envs_normalization,
+    unwrap_vec_normalize,
+)
 
 from sb3_cvar.common.evaluation import default_eval_episodes, evaluate_cvar, evaluate_returns, isolated_rng
 from sb3_cvar.common.risk import check_alpha
@@ -71,8 +79,14 @@ def monitor_folder(training_env: VecEnv) -> str | None:
     The folder of the training env's Monitor files (RL Zoo's run folder).
 
     :param training_env: The model's training env.
-    :return: The folder, or ``None`` if the env's first copy writes no Monitor file.
+    :return: The folder, or ``None`` if the env's first copy writes no Monitor file, or runs in a subprocess
+        (``SubprocVecEnv``: its worker would have to pickle the Monitor's open file, and dies trying).
     """
+    inner: VecEnv = training_env
+    while isinstance(inner, VecEnvWrapper):
+        inner = inner.venv
+    if isinstance(inner, SubprocVecEnv):
+        return None
     try:
         writer = training_env.get_attr("results_writer", indices=[0])[0]
     except (AttributeError, IndexError, NotImplementedError):
@@ -99,7 +113,9 @@ def resolve_log_path(log_path: str | None, training_env: VecEnv, file_name: str,
         folder = monitor_folder(training_env)
         if folder is None:
             warnings.warn(
-                f"{owner}: no log_path and no Monitor file to put it beside; evaluations are only logged", stacklevel=3
+                f"{owner}: no log_path and no Monitor file to put it beside (none found in this process); evaluations "
+                "are only logged",
+                stacklevel=3,
             )
             return None
         log_path = os.path.join(folder, file_name)

@@ -15,7 +15,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import KVWriter, Logger
-from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecFrameStack, VecNormalize
 
 from sb3_cvar import CappedPPO, CVaRPPO
 from sb3_cvar.callbacks import EXACT_COLUMNS, ExactCVaRCallback
@@ -245,6 +245,25 @@ def test_no_monitor_and_no_log_path_only_logs() -> None:
     with pytest.warns(UserWarning, match="ExactCVaRCallback: no log_path and no Monitor file"):
         model.learn(32, callback=callback)
     assert callback.log_path is None and len(callback.evaluations) == 1
+
+
+def test_a_subprocess_env_is_read_without_asking_its_workers_for_the_monitor_file(tmp_path: Path) -> None:
+    # A SubprocVecEnv worker asked for the Monitor's results_writer would pickle an open file and die: no folder then.
+    env = make_vec_env(
+        "CappedBetting-v0",
+        n_envs=2,
+        vec_env_cls=SubprocVecEnv,
+        vec_env_kwargs={"start_method": "fork"},
+        monitor_dir=str(tmp_path),
+    )
+    try:
+        model = CappedPPO("MlpPolicy", env, seed=0, min_cap=0.0, **TINY)
+        callback = ExactCVaRCallback()
+        with pytest.warns(UserWarning, match="ExactCVaRCallback: no log_path and no Monitor file"):
+            model.learn(128, callback=callback)
+        assert callback.env_id == "CappedBetting-v0" and len(callback.evaluations) == 2
+    finally:
+        env.close()
 
 
 @pytest.mark.parametrize(
