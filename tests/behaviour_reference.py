@@ -117,6 +117,19 @@ def weights_digest(model: Any) -> str:
     return digest.hexdigest()
 
 
+def weight_sums(model: Any) -> list[float]:
+    """
+    :return: The sum and the sum of absolute values of each of the policy's parameters and buffers (``state_dict``
+        order, in float64): what a machine whose floating-point kernels differ (another CPU's vector width) can
+        compare within a tolerance where :func:`weights_digest` is only equal on the machine kind it was taken on.
+    """
+    sums: list[float] = []
+    for tensor in model.policy.state_dict().values():
+        values = tensor.detach().cpu().double()
+        sums += [float(values.sum()), float(values.abs().sum())]
+    return sums
+
+
 def _risk_neutral_zip(env_id: str, folder: Path, seed: int) -> Path:
     import gymnasium as gym
     from stable_baselines3 import PPO
@@ -138,7 +151,7 @@ def run_case(algo: str, env_id: str, overrides: dict[str, Any], folder: Path, se
     :param overrides: ``-params`` overrides (Python values).
     :param folder: Log folder.
     :param seed: The run's seed.
-    :return: ``{"dumps": [...], "weights": sha256}``.
+    :return: ``{"dumps": [...], "weights": sha256, "weight_sums": [...]}``.
     """
     import rl_zoo3.train  # noqa: F401  (applies the zoo hook; ExperimentManager below is the patched one)
     from rl_zoo3.exp_manager import ExperimentManager
@@ -160,11 +173,11 @@ def run_case(algo: str, env_id: str, overrides: dict[str, Any], folder: Path, se
     model.set_logger(Logger(folder=None, output_formats=[capture]))
     manager.learn(model)
     model.env.close()
-    return {"dumps": capture.dumps, "weights": weights_digest(model)}
+    return {"dumps": capture.dumps, "weights": weights_digest(model), "weight_sums": weight_sums(model)}
 
 
 def run_all(select: Callable[[str], bool] = lambda name: True) -> dict[str, Any]:
-    """:return: ``{case: {"algo", "env", "overrides", "dumps", "weights"}}`` for the selected cases."""
+    """:return: ``{case: {"algo", "env", "overrides", "dumps", "weights", "weight_sums"}}`` for the selected cases."""
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, (algo, env_id, overrides) in cases().items():
