@@ -58,6 +58,10 @@ CappedAutonomousVehicle-v0:
   # Its other two: 27 (VaR of the optimal all-lane route) and 6 (CVaR of the expected-value policy).
   min_cap: -256.0
 
+# The paper's appendix row, unmasked as the paper's code is on this maze, trained with the reference code's PPO update
+# (training_options and vf_coef below, PyTorch's default initialisation: ortho_init=False), as the maze and vehicle
+# rows of maskable_capped_ppo.yml are. With SB3's update instead (benchmarks/anchor_row.yml) the same row stays on the
+# guard route on most seeds where the paper's code leaves it (benchmarks/results/anchor.md).
 CappedGuardedMaze-v0:
   n_timesteps: !!float 1e6
   n_envs: 10
@@ -71,12 +75,18 @@ CappedGuardedMaze-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, optimizer_kwargs=dict(fused=True))"
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
   cvar_alpha: 0.05
   cap_eta: 0.2
   # The minimum cap the paper used against its baselines: conservative.
   # Its other two: -3.7 (VaR of the optimal guard-avoiding route) and -54 (CVaR of the expected-value policy).
   min_cap: -151.0
+  training_options:
+    reward_scale: 0.00390625
+    advantage_normalization: "rollout"
+    recompute_advantages: True
+    value_loss: "huber"
+  vf_coef: 1.0
 
 # Continuing CVaR-PPO's model after its first 50k steps (RL Zoo -i, -n 50000; README) avoids an early commitment
 # to the guard route (results: benchmarks/RESULTS.md).

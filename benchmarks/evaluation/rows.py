@@ -156,7 +156,8 @@ _DISCRETE_FROM_CVAR_PPO = continued(_DISCRETE_NOMASK, "cvar_ppo", 50_000, 50_000
 _REFERENCE_FROM_CVAR_PPO = continued(_MAZE_REFERENCE, "maskable_cvar_ppo", 400_000, 600_000)
 _MAZE_FROM_CVAR_PPO = continued(_MAZE, "maskable_cvar_ppo", 400_000, 600_000)
 #: The paper's own setting on the continuous maze (issue 41): unmasked (its env returns an all-ones mask), the shipped
-#: capped_ppo row from scratch, one command; no block yet (the anchor, benchmarks/anchor.py, first).
+#: capped_ppo row from scratch, one command: the paper's appendix row trained with the reference code's PPO update
+#: (frozen after the anchor, benchmarks/anchor.py, and the screen reference_update_maze_unmasked on seeds 0-2).
 _MAZE_UNMASKED = EvalRow("maze_paper_guard", "CappedGuardedMaze-v0", "capped_ppo", -20.0, "guard-avoiding (>= -20)",
                          ">= 9/10, mean >= -8, above unmasked CVaR-PPO's", min_fraction=0.9, min_mean=-8.0,
                          above_row="maze_paper_guard_cvar_ppo")  # fmt: skip
