@@ -54,12 +54,14 @@ from sb3_cvar.common.risk import cvar
 __all__ = [
     "GUARDS",
     "OUR_ROW",
+    "SHIPPED",
     "UpdateLog",
     "collect",
     "main",
     "our_command",
     "parse_reference_log",
     "reference_command",
+    "shipped_row",
     "summarise",
 ]
 
@@ -363,11 +365,51 @@ def table(summary: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def report(summary: pd.DataFrame) -> str:
+#: Per guard: the screen arm that ran our row with the reference code's PPO update, and the evaluation row that ships it.
+SHIPPED: dict[str, tuple[str, str]] = {
+    "paper": ("reference_update_maze_unmasked", "maze_paper_guard"),
+    "reference": ("reference_update_reference_unmasked", "maze_reference_guard"),
+}
+
+
+def shipped_row(screens: pd.DataFrame, evaluation: pd.DataFrame) -> list[str]:
+    """
+    The lines of ``results/anchor.md`` on our row with the reference code's PPO update (the shipped ``capped_ppo``
+    row since the anchor): per guard, its screen's seeds (the anchor's seeds) and its evaluation row's latest block.
+
+    :param screens: ``results/screens.csv`` (``arm, seed, last10_batch_cvar, ...``).
+    :param evaluation: ``results/evaluation.csv`` (``row, block, status, last10_batch_cvar, ...``).
+    """
+    lines = [
+        "Our row with the reference code's PPO update instead of SB3's (rewards / 256, advantages standardised over "
+        "the rollout and recomputed every epoch, a Huber value loss with weight 1, PyTorch's default initialisation; "
+        "the shipped `capped_ppo` row since the anchor), same settings otherwise:",
+        "",
+        "| guard | runs | seeds | guard-avoiding (last-10 CVaR ≥ −20) | last-10 batch CVaR_0.05 per seed | mean |",
+        "|---|---|---|---|---|---|",
+    ]
+    for guard, (arm, row) in SHIPPED.items():
+        screen = screens[screens["arm"] == arm] if len(screens) else screens
+        blocks = evaluation[(evaluation["row"] == row) & (evaluation["status"] == "done")] if len(evaluation) else evaluation
+        latest = blocks[blocks["block"] == blocks["block"].max()] if len(blocks) else blocks
+        for name, runs in ((f"screen `{arm}` (selection)", screen),
+                           (f"block {int(latest['block'].iloc[0]) if len(latest) else ''} of `{row}`", latest)):  # fmt: skip
+            if runs.empty:
+                continue
+            values = runs["last10_batch_cvar"]
+            avoiding = int((values >= GUARD_AVOIDING).sum())
+            seeds = f"{int(runs['seed'].min())}-{int(runs['seed'].max())}"
+            lines.append(f"| {guard} | {name} | {seeds} | {avoiding}/{len(runs)} | "
+                         f"{' '.join(f'{v:.1f}' for v in values)} | {values.mean():.2f} |")  # fmt: skip
+    return [*lines, ""] if len(lines) > 4 else []
+
+
+def report(summary: pd.DataFrame, shipped: Sequence[str] = ()) -> str:
     """
     ``results/anchor.md``: what was run and how to run it again, the side-by-side table and every run.
 
     :param summary: :func:`collect`'s summary.
+    :param shipped: :func:`shipped_row`'s lines (placed after the side-by-side table).
     """
     ours = " ".join(["python", *our_command("paper", 0, Path("DIR"))[1:-2]])
     theirs = " ".join(reference_command("paper", 0, Path("DIR"))[1:])
@@ -395,6 +437,7 @@ def report(summary: pd.DataFrame) -> str:
         "",
         table(summary).rstrip("\n"),
         "",
+        *shipped,
         "Every run:",
         "",
         "| guard | code | seed | status | updates | early peak guard fraction (update) | last-10 batch CVaR "
@@ -467,7 +510,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary, curves = collect(recorded=(recorded[0], recorded[1]))
     summary.to_csv(RESULTS_DIR / "anchor.csv", index=False)
     curves.to_csv(RESULTS_DIR / "anchor_curves.csv", index=False, float_format="%.4f")
-    (RESULTS_DIR / "anchor.md").write_text(report(summary))
+    screens, evaluation = (pd.read_csv(RESULTS_DIR / name) for name in ("screens.csv", "evaluation.csv"))
+    (RESULTS_DIR / "anchor.md").write_text(report(summary, shipped_row(screens, evaluation)))
     print(table(summary))
     return 0
 

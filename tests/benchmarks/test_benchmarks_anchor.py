@@ -23,6 +23,7 @@ from benchmarks.anchor import (
     our_command,
     parse_reference_log,
     reference_command,
+    shipped_row,
     summarise,
     table,
 )
@@ -194,3 +195,19 @@ def test_report_gives_both_commands_the_table_and_every_run() -> None:
     assert table(summary).rstrip("\n") in text
     assert text.count("| reference | ") == 4  # two lines of the side-by-side table, two runs
     assert "| reference | paper's code | 4 | done | 2 | 0.60 (1) | -33.00 | 0.30 | — | -151.0 | 99 |" in text
+
+
+def test_shipped_row_gives_each_guards_screen_and_latest_block() -> None:
+    screens = pd.DataFrame({"arm": ["reference_update_maze_unmasked"] * 2 + ["other"], "seed": [0, 1, 0],
+                            "last10_batch_cvar": [-7.0, -30.0, -5.0]})  # fmt: skip
+    evaluation = pd.DataFrame({
+        "row": ["maze_paper_guard"] * 3 + ["maze_reference_guard"], "block": [1000, 2000, 2000, 1000],
+        "seed": [1000, 2000, 2001, 1000], "status": ["done", "done", "unfinished", "done"],
+        "last10_batch_cvar": [-50.0, -8.0, -9.0, -6.0],
+    })  # fmt: skip
+    lines = shipped_row(screens, evaluation)
+    assert "| paper | screen `reference_update_maze_unmasked` (selection) | 0-1 | 1/2 | -7.0 -30.0 | -18.50 |" in lines
+    assert "| paper | block 2000 of `maze_paper_guard` | 2000-2000 | 1/1 | -8.0 | -8.00 |" in lines  # the latest, done
+    assert "| reference | block 1000 of `maze_reference_guard` | 1000-1000 | 1/1 | -6.0 | -6.00 |" in lines
+    assert sum(line.startswith("| paper |") for line in lines) == 2  # the other arm's run is not shown
+    assert shipped_row(screens.iloc[2:], evaluation.iloc[:0]) == []
