@@ -97,3 +97,19 @@ def test_python_blocks_run(page: Path, tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, script], cwd=tmp_path, env=environment, capture_output=True, text=True,
                             timeout=900)  # fmt: skip
     assert result.returncode == 0, f"{_id(page)}'s examples failed:\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=_id)
+def test_every_code_fence_is_closed_before_the_next_opens(page: Path) -> None:
+    """An unclosed fence turns the rest of the page into code (the headings after it vanish from the docs)."""
+    inside = None
+    for number, line in enumerate(page.read_text().splitlines(), 1):
+        if not line.startswith("```"):
+            continue
+        if inside is None:
+            inside = number
+        elif line.strip() == "```":
+            inside = None
+        else:
+            pytest.fail(f"{_id(page)}:{number}: {line!r} opens a block inside the one opened at line {inside}")
+    assert inside is None, f"{_id(page)}: the block opened at line {inside} is never closed"
