@@ -39,6 +39,8 @@ HEADLINE_ROWS: dict[str, str] = {
     "discrete_maze_masked": f"masked, as the paper's code; {_REFERENCE_UPDATE}; Adam ε 1e-5",
     "discrete_maze": "unmasked; otherwise as `discrete_maze_masked`",
     "discrete_maze_from_cvar_ppo": "not in the paper: CVaR-PPO for 50k steps, then `discrete_maze` for 50k",
+    "maze_paper_guard": "unmasked, as the paper's code; the reference code's PPO update (`training_options`, without "
+    "the std floor) and PyTorch's default initialisation",
     "maze_paper_guard_masked": _MAZE,
     "maze_paper_guard_masked_from_cvar_ppo": "not in the paper: masked CVaR-PPO for 400k steps, then the row above for 600k",
     "maze_reference_guard_masked": "the reference code's guard (`guard_prob=0.05`, `fixed_guard_cost=64`, "
