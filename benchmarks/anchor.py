@@ -377,8 +377,8 @@ def shipped_row(screens: pd.DataFrame, evaluation: pd.DataFrame) -> list[str]:
     The lines of ``results/anchor.md`` on our row with the reference code's PPO update (the shipped ``capped_ppo``
     row since the anchor): per guard, its screen's seeds (the anchor's seeds) and its evaluation row's latest block.
 
-    :param screens: ``results/screens.csv`` (``arm, seed, last10_batch_cvar, ...``).
-    :param evaluation: ``results/evaluation.csv`` (``row, block, status, last10_batch_cvar, ...``).
+    :param screens: ``results/screens.csv`` (``arm, seed, last10_batch_cvar, success, ...``).
+    :param evaluation: ``results/evaluation.csv`` (``row, block, status, last10_batch_cvar, success, ...``).
     """
     lines = [
         "Our row with the reference code's PPO update instead of SB3's (rewards / 256, advantages standardised over "
@@ -397,7 +397,7 @@ def shipped_row(screens: pd.DataFrame, evaluation: pd.DataFrame) -> list[str]:
             if runs.empty:
                 continue
             values = runs["last10_batch_cvar"]
-            avoiding = int((values >= GUARD_AVOIDING).sum())
+            avoiding = int(runs["success"].astype(bool).sum())  # the row's criterion, as screens and blocks record it
             seeds = f"{int(runs['seed'].min())}-{int(runs['seed'].max())}"
             lines.append(f"| {guard} | {name} | {seeds} | {avoiding}/{len(runs)} | "
                          f"{' '.join(f'{v:.1f}' for v in values)} | {values.mean():.2f} |")  # fmt: skip

@@ -15,7 +15,40 @@ from gymnasium.envs.registration import registry
 
 from benchmarks.runner.execute import DONE_MARKER
 
-__all__ = ["RunLogs", "discover", "read_monitor"]
+__all__ = ["RunLogs", "discover", "read_monitor", "sb3_log_rows"]
+
+
+def sb3_log_rows(path: Path | str) -> list[dict[str, float]]:
+    """
+    The SB3 logger tables a run printed (RL Zoo's ``verbose=1`` stdout, kept by ``benchmarks.runner`` as ``train.log``).
+
+    Keys are the logger's own, ``section/key`` (``rollout/cvar``, ``exact/cvar``, ``time/total_timesteps``): a table
+    prints each section's name on a line of its own, then its keys indented. Values are as printed (SB3 rounds them to
+    about 3 significant digits).
+
+    :param path: The ``train.log`` file.
+    :return: One dict per printed table (key -> value), in order; only tables with ``time/total_timesteps``.
+    """
+    rows: list[dict[str, float]] = []
+    current: dict[str, float] = {}
+    section = ""
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("---"):  # a table's border: the end of one table (or the start of the next)
+            if "time/total_timesteps" in current:
+                rows.append(current)
+            current, section = {}, ""
+            continue
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        if len(cells) != 2:
+            continue
+        if cells[0].endswith("/") and not cells[1]:  # a section's name
+            section = cells[0]
+            continue
+        try:
+            current[section + cells[0]] = float(cells[1])
+        except ValueError:
+            continue
+    return rows
 
 
 def read_monitor(path: Path | str) -> pd.DataFrame:

@@ -90,18 +90,23 @@ def analyse(roots: Sequence[Path]) -> pd.DataFrame:
 def cap_map() -> pd.DataFrame:
     """
     :return: One row per (win probability, cap): the exact capped optimum's VaR_α, CVaR_α, mean and capped value,
-        ``var_minus_cap``, and the optimum it is compared with.
+        ``var_minus_cap``, ``p_below_cap`` (its P(R < C)) and ``ru_slope`` = 1 − P(R < C)/α (the slope in C of the
+        Rockafellar–Uryasev objective C − E[(C − R)^+]/α of that policy, whose maximum over C and the policy is the
+        optimal CVaR_α), and the optimum it is compared with.
     """
     rows = []
     for win_prob in CAP_MAP_WIN_PROBS:
         optimum = optimum_for(win_prob=win_prob)
         for cap in sorted({*CAP_MAP_CAPS, optimum.var}):
             result = capped_optimum(ENV, cap, win_prob=win_prob)
-            var = result.distribution.var(ALPHA)
+            distribution = result.distribution
+            var = distribution.var(ALPHA)
+            below = float(distribution.probs[distribution.values < cap].sum())
             rows.append({
                 "win_prob": win_prob, "cap": cap, "cap_is_optimal_var": cap == optimum.var,
-                "var": var, "cvar": result.distribution.cvar(ALPHA), "mean": result.distribution.mean,
+                "var": var, "cvar": distribution.cvar(ALPHA), "mean": distribution.mean,
                 "var_minus_cap": var - cap, "capped_value": result.capped_value,
+                "p_below_cap": below, "ru_slope": 1.0 - below / ALPHA,
                 "optimal_var": optimum.var, "optimal_cvar": optimum.cvar,
             })  # fmt: skip
     return pd.DataFrame(rows)
@@ -160,10 +165,22 @@ def cap_map_explanation(caps: pd.DataFrame) -> str:
             f"{effect}, and the capped optimum's CVaR_0.2 goes from {last.optimal_cvar:.2f} at the optimal VaR to "
             f"{last.cvar:.2f} at cap {last.cap:g}"
         )
+    below = []
+    for win_prob, rows in caps.groupby("win_prob", sort=False):
+        under = rows[(rows["cap"] > 0) & (rows["cap"] < rows["optimal_var"])]
+        below.append(
+            f"at p = {win_prob:g} VaR − cap is in [{under['var_minus_cap'].min():+.2f}, "
+            f"{under['var_minus_cap'].max():+.2f}] while 1 − P(R < C)/0.2 is in [{under['ru_slope'].min():.2f}, "
+            f"{under['ru_slope'].max():.2f}]"
+        )
     return (
         "The cap update C ← C + η(VaR_0.2 − C) moves a cap by η(VaR − cap); over the caps above the optimal VaR, "
         + "; ".join(parts)
-        + "."
+        + ". Below the optimal VaR (caps above 0) the capped optimum puts its returns just above the cap, so the "
+        "rule barely moves a cap at which the policy is capped-optimal: "
+        + "; ".join(below)
+        + ", the slope in C of the Rockafellar–Uryasev objective C − E[(C − R)^+]/0.2 of that policy, whose "
+        "maximum over the cap and the policy is the optimal CVaR: it still rises with the cap there."
     )
 
 
@@ -174,14 +191,16 @@ def cap_map_markdown(caps: pd.DataFrame) -> list[str]:
     """
     lines = ["# Betting game: the capped optimum at each cap", "",
              "Exact policy maximising E[min(R, cap)] (`sb3_cvar.exact.capped_optimum`; ties to the higher mean) at",
-             "fixed caps: its VaR_0.2, CVaR_0.2 and mean, and VaR − cap, the direction the cap update would push.",
+             "fixed caps: its VaR_0.2, CVaR_0.2 and mean, VaR − cap (the direction the cap update would push), and",
+             "P(R < cap) with the slope 1 − P(R < cap)/0.2 of the Rockafellar–Uryasev objective in the cap.",
              "", cap_map_explanation(caps), "",
-             "| p | cap | VaR_0.2 | CVaR_0.2 | mean | VaR − cap |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+             "| p | cap | VaR_0.2 | CVaR_0.2 | mean | VaR − cap | P(R < cap) | 1 − P(R < cap)/0.2 |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for row in caps.itertuples():
         cap = f"{row.cap:.2f} (optimal VaR)" if row.cap_is_optimal_var else f"{row.cap:g}"
         lines.append(
-            f"| {row.win_prob:g} | {cap} | {row.var:.2f} | {row.cvar:.2f} | {row.mean:.2f} | {row.var_minus_cap:+.2f} |"
+            f"| {row.win_prob:g} | {cap} | {row.var:.2f} | {row.cvar:.2f} | {row.mean:.2f} | {row.var_minus_cap:+.2f} | "
+            f"{row.p_below_cap:.3f} | {row.ru_slope:+.2f} |"
         )
     return lines
 

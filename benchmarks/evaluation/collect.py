@@ -20,7 +20,9 @@ from benchmarks.evaluation.rows import EXACT_ENVS, ROWS, EvalRow
 from benchmarks.runner.run import is_done
 
 __all__ = [
+    "EXACT_COLUMNS",
     "collect",
+    "exact_columns",
     "exact_cvar",
     "rebuilt_matches",
     "recorded_exact_of",
@@ -66,21 +68,48 @@ def recorded_same_run(recorded: pd.DataFrame, base: dict, summary: dict) -> dict
     return None
 
 
-def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> tuple[float, float] | None:
+#: The exact CVaR_α columns of a run on an env with a finite model: (saved model, greedy policy) of each.
+EXACT_COLUMNS = {
+    "exact_cvar_final": ("final", False),  # the final model's stochastic policy
+    "exact_cvar_greedy": ("final", True),  # its greedy (mode) version: what a deterministic deployment gets
+    "exact_cvar_best_model": ("best_model", False),  # RL Zoo's best_model.zip, stochastic
+}
+
+
+def recorded_exact_of(recorded: pd.DataFrame, base: dict, summary: dict) -> dict[str, float]:
     """
-    The exact CVaRs a recorded ``evaluation.csv`` row already holds for this same run (:func:`recorded_same_run`),
-    ``None`` if it holds none. The exact solve of a betting model takes tens of CPU seconds; reusing it keeps
-    ``collect`` cheap while blocks train.
+    The exact CVaRs (:data:`EXACT_COLUMNS`) a recorded ``evaluation.csv`` row already holds for this same run
+    (:func:`recorded_same_run`): those it holds and that are not NaN. The exact solve of a betting model takes
+    seconds; reusing it keeps ``collect`` cheap while blocks train.
 
     :param recorded: The recorded ``evaluation.csv`` rows (may be empty).
     :param base: The run's ``row``, ``block``, ``seed`` and ``yaml_hash``.
     :param summary: The run's summary (``env_steps``, ``last10_batch_cvar``) from its logs.
-    :return: ``(exact_cvar_final, exact_cvar_best_model)`` or ``None``.
+    :return: Column -> value, for the columns recorded.
     """
     old = recorded_same_run(recorded, base, summary)
-    if old is None or "exact_cvar_final" not in old or "exact_cvar_best_model" not in old:
-        return None
-    return float(old["exact_cvar_final"]), float(old["exact_cvar_best_model"])
+    if old is None:
+        return {}
+    return {key: float(old[key]) for key in EXACT_COLUMNS if key in old and not pd.isna(old[key])}
+
+
+def exact_columns(env: str, algo: str, zoo_dir: Path, env_kwargs: dict, alpha: float,
+                  known: dict[str, float] | None = None) -> dict[str, float]:  # fmt: skip
+    """
+    Every column of :data:`EXACT_COLUMNS` for one finished run: ``known`` values as they are, the others computed
+    from the run's saved models (NaN where the env has no finite model or the model file is absent).
+
+    :param env: Env id.
+    :param algo: RL Zoo algorithm name.
+    :param zoo_dir: RL Zoo's save folder of the run.
+    :param env_kwargs: The row's env keyword arguments (as RL Zoo's ``--env-kwargs`` strings or values).
+    :param alpha: The CVaR level.
+    :param known: Values already recorded.
+    """
+    known = known or {}
+    files = {"final": zoo_dir / f"{env}.zip", "best_model": zoo_dir / "best_model.zip"}
+    return {key: known[key] if key in known else exact_cvar(env, algo, files[model], env_kwargs, alpha, greedy)
+            for key, (model, greedy) in EXACT_COLUMNS.items()}  # fmt: skip
 
 
 def rebuilt_matches(row: EvalRow, entry: dict, seed: int, runs_dir: Path, recorded: pd.DataFrame) -> bool:
@@ -105,8 +134,14 @@ def rebuilt_matches(row: EvalRow, entry: dict, seed: int, runs_dir: Path, record
     return analysed is not None and recorded_same_run(recorded, base, analysed[0]) is not None
 
 
-def exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float) -> float:
-    """Exact CVaR_α of a saved model's stochastic policy (``sb3_cvar.exact.return_distribution``), NaN if absent."""
+def exact_cvar(
+    row_env: str, algo: str, model_path: Path, env_kwargs: dict, alpha: float, deterministic: bool = False
+) -> float:
+    """
+    Exact CVaR_α of a saved model's policy (``sb3_cvar.exact.return_distribution``), NaN if absent.
+
+    :param deterministic: The greedy (mode) policy instead of the stochastic one.
+    """
     if row_env not in EXACT_ENVS or not model_path.is_file():
         return math.nan
     from sb3_contrib import MaskablePPO
@@ -122,7 +157,7 @@ def exact_cvar(row_env: str, algo: str, model_path: Path, env_kwargs: dict, alph
         return math.nan
     model = classes[algo].load(model_path, device="cpu")
     kwargs = {key: type_value(value) for key, value in env_kwargs.items()}
-    return float(return_distribution(row_env, model, **kwargs).cvar(alpha))
+    return float(return_distribution(row_env, model, deterministic=deterministic, **kwargs).cvar(alpha))
 
 
 def type_value(value: object) -> object:
@@ -179,14 +214,12 @@ def collect(
             same = recorded_same_run(recorded_rows, base, summary)
             # The CPU time of the run's first training, not of a rebuild of it.
             cpu_time = done.get("cpu_time_s", math.nan) if same is None else same.get("cpu_time_s", math.nan)
-            if reused is None:
-                reused = (exact_cvar(row.env, row.algo, zoo_dir / f"{row.env}.zip", kwargs, alpha),
-                          exact_cvar(row.env, row.algo, zoo_dir / "best_model.zip", kwargs, alpha))  # fmt: skip
+            exact = exact_columns(row.env, row.algo, zoo_dir, kwargs, alpha, reused)
             rows.append({
                 **base, "status": "done", "env_steps": summary["env_steps"],
                 "last10_batch_cvar": summary["last10_batch_cvar"], "final_batch_cvar": summary["final_batch_cvar"],
                 "success": bool(summary["last10_batch_cvar"] >= row.threshold),
-                "exact_cvar_final": reused[0], "exact_cvar_best_model": reused[1],
+                **exact,
                 "optimum": summary["optimum"], "cpu_time_s": cpu_time,
             })  # fmt: skip
             curves.append(

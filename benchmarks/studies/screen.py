@@ -22,9 +22,12 @@ from pathlib import Path
 
 import pandas as pd
 
+from benchmarks.analysis.logs import discover, sb3_log_rows
+from benchmarks.analysis.stats import ENV_ALPHA
 from benchmarks.analysis.summary import collect as collect_runs
 from benchmarks.analysis.summary import over_seeds
-from benchmarks.evaluation.rows import FIRST_BLOCK, ROWS
+from benchmarks.evaluation.collect import EXACT_COLUMNS, exact_columns
+from benchmarks.evaluation.rows import EXACT_ENVS, FIRST_BLOCK, ROWS, EvalRow
 from benchmarks.paths import RESULTS_DIR, SCREEN_DIR
 from benchmarks.runner.run import is_done, run_one
 from benchmarks.studies.arms import Arm, WarmStart, by_name
@@ -45,6 +48,14 @@ _REFERENCE_UPDATE = ("vf_coef:1.0", "training_options:" + repr({
 #: entropy schedule, permutation minibatches, no std floor) with the reference code's update.
 _PAPER_MAZE_ROW = ("cap_eta:0.2", "cap_eta_down:None", "initial_cap:None", "target_kl:None", "callback:None",
                    *_REFERENCE_UPDATE)  # fmt: skip
+#: The betting rows' callbacks with the exact CVaR of the current policy logged at every update
+#: (``sb3_cvar.callbacks.ExactCVaRCallback``: no sampling error, ~2% of an update's CPU), the entropy coefficient set
+#: to ``sharpen`` at env step ``at`` (the rows' own: -0.03 from 400k).
+def _betting_callbacks(at: int = 400_000, sharpen: float = -0.03) -> str:
+    schedule = {"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": {at: sharpen}}}
+    return f"callback:{[schedule, {'sb3_cvar.callbacks.ExactCVaRCallback': {'every': 1, 'capped_optimum': True}}]!r}"
+
+
 #: The learning rate decayed linearly from 1e-3 to 0 (RL Zoo's ``lin_`` schedule).
 _LR_LINEAR = ("learning_rate:'lin_1e-3'",)
 
@@ -155,6 +166,20 @@ ARMS: dict[str, Arm] = by_name(*(
     Arm("reference_update_maze_masked", "the masked row started again from the paper's "
         "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW,
         row="maze_paper_guard_masked"),
+), *(
+    # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the shipped rows' gap is
+    # optimisation precision (results/betting_gap.md, betting_signal.md); the row's policy network fitted to the
+    # CVaR-optimal policy by supervised learning on its 30 reachable states reaches 6.6 stochastic at 0.04 nats, so the
+    # network is not the limit. Minibatches of 50 give 4,000 noisy gradient steps per update (~60% of the row's CPU);
+    # 500 give the same epochs on a tenth of the steps, each ten times less noisy, and free CPU for more episodes.
+    Arm(f"{name}{suffix}", purpose, (*params, _betting_callbacks(*schedule)), row=row)
+    for suffix, row in (("_betting", "betting"), ("_betting_088", "betting_088"))
+    for name, purpose, params, schedule in (
+        ("current", "the row as shipped, with the exact CVaR logged at every update", (), ()),
+        ("bs_500", "minibatches of 500 (the row's 50)", ("batch_size:500",), ()),
+        ("bs_500_2m", "minibatches of 500 and 2M steps (the row's 1M; the same CPU): twice the episodes, the "
+         "entropy penalty from 800k (at the row's 40%)", ("batch_size:500", "n_timesteps:2000000"), (800_000,)),
+    )
 ))  # fmt: skip
 
 
@@ -185,6 +210,38 @@ def run(arm: Arm, seeds: Sequence[int], workers: int = 2, screen_dir: Path | Non
     return failures
 
 
+#: The exact values ``sb3_cvar.callbacks.ExactCVaRCallback`` logs at each update (its SB3 logger keys), as the
+#: columns of the screens' curves.
+EXACT_CURVE_COLUMNS = {"rollout/cap": "cap", "exact/cvar": "exact_cvar", "exact/cvar_greedy": "exact_cvar_greedy",
+                       "exact/capped_objective": "capped_objective", "exact/capped_optimum": "capped_optimum"}  # fmt: skip
+
+
+def _with_exact(
+    arm_root: Path, row: EvalRow, summary: pd.DataFrame, curve: pd.DataFrame
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    A screen's runs on an env with a finite model, with the exact CVaR of each run's final model (stochastic and
+    greedy) and best model, and its curve with the exact values the run logged at each update (an arm that carries
+    ``ExactCVaRCallback``; NaN otherwise).
+    """
+    logs = {(run.algo, run.seed): run for run in discover(arm_root) if run.done is not None}
+    alpha = ENV_ALPHA[row.env]
+    values, traces = [], []
+    for algo, seed in zip(summary["algo"], summary["seed"], strict=True):
+        run = logs[(algo, int(seed))]
+        assert run.zoo_dir is not None
+        values.append(exact_columns(row.env, algo, run.zoo_dir, dict(row.env_kwargs), alpha))
+        logged = pd.DataFrame(sb3_log_rows(run.root / "train.log"))
+        if "exact/cvar" in logged:
+            logged = logged.rename(columns=EXACT_CURVE_COLUMNS).rename(columns={"time/total_timesteps": "env_steps"})
+            logged = logged.reindex(columns=["env_steps", *EXACT_CURVE_COLUMNS.values()])
+            traces.append(logged.assign(env_steps=logged["env_steps"].astype(int), algo=algo, seed=int(seed)))
+    summary = pd.concat([summary.reset_index(drop=True), pd.DataFrame(values)], axis=1)
+    if traces:
+        curve = curve.merge(pd.concat(traces, ignore_index=True), on=["algo", "seed", "env_steps"], how="left")
+    return summary, curve
+
+
 def collect(
     screen_dir: Path | None = None, recorded: tuple[pd.DataFrame, pd.DataFrame] | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -208,11 +265,17 @@ def collect(
         # The row's runs, and a warm-started arm's first stages (their own algorithm, told apart by ``algo``).
         algos = {row.algo} | ({arm.warm_start.algo} if arm.warm_start is not None else set())
         summary = summary[summary["algo"].isin(algos)]
-        summaries.append(summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= row.threshold))
+        summary = summary.assign(arm=arm.name, row=arm.row, success=summary["last10_batch_cvar"] >= row.threshold,
+                                 cpu_time_s=summary["env_steps"] / summary["steps_per_cpu_s"])  # fmt: skip
         curve = curve[curve["algo"].isin(algos)] if "algo" in curve.columns else curve
-        curves.append(curve.assign(arm=arm.name)[["arm", "algo", "seed", "update", "env_steps", "batch_cvar"]])
-    columns = ["arm", "row", "env", "algo", "variant", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar"]
-    fresh = pd.concat(summaries)[[*columns, "success"]] if summaries else pd.DataFrame(columns=[*columns, "success"])
+        if row.env in EXACT_ENVS:
+            summary, curve = _with_exact(root / arm.name, row, summary, curve)
+        summaries.append(summary)
+        curves.append(curve.assign(arm=arm.name)[["arm", "algo", "seed", "update", "env_steps", "batch_cvar",
+                                                  *[c for c in EXACT_CURVE_COLUMNS.values() if c in curve]]])  # fmt: skip
+    columns = ["arm", "row", "env", "algo", "variant", "seed", "env_steps", "last10_batch_cvar", "final_batch_cvar",
+               "success", *EXACT_COLUMNS, "cpu_time_s"]  # fmt: skip
+    fresh = pd.concat(summaries).reindex(columns=columns) if summaries else pd.DataFrame(columns=columns)
     fresh_curves = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
     old, old_curves = recorded if recorded is not None else (pd.DataFrame(), pd.DataFrame())
     if old.empty:

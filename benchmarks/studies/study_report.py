@@ -15,6 +15,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.analysis.figures import SeedPanel, plot_seed_panels
+from benchmarks.analysis.logs import sb3_log_rows
 from benchmarks.analysis.stats import ENV_ALPHA, route_threshold
 from benchmarks.analysis.summary import RUN_KEY, collect, merge_rows, over_seeds, read_committed
 from benchmarks.paths import RESULTS_DIR, STUDY_DIR
@@ -36,7 +37,6 @@ __all__ = [
     "committed_collapse_section",
     "committed_tables",
     "markdown",
-    "sb3_log_rows",
     "seed_figure_panels",
     "study_tables",
     "target",
@@ -201,30 +201,6 @@ def committed_collapse_section(study_md: Path | None = None) -> list[str]:
     return lines[start:] if lines[-1] == "" else [*lines[start:], ""]
 
 
-def sb3_log_rows(path: Path) -> list[dict[str, float]]:
-    """
-    The SB3 logger tables a run printed (RL Zoo's ``verbose=1`` stdout, kept by ``run_grid`` as ``train.log``).
-
-    :param path: The ``train.log`` file.
-    :return: One dict per printed table (key -> value), in order; only tables with ``time/total_timesteps``.
-    """
-    rows: list[dict[str, float]] = []
-    current: dict[str, float] = {}
-    for line in path.read_text().splitlines():
-        if line.startswith("---"):  # a table's border: the end of one table (or the start of the next)
-            if "total_timesteps" in current:
-                rows.append(current)
-            current = {}
-            continue
-        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
-        if len(cells) == 2 and cells[1]:
-            try:
-                current[cells[0]] = float(cells[1])
-            except ValueError:  # a section header such as "rollout/" has no number
-                continue
-    return rows
-
-
 def collapses(study_dir: Path = STUDY_DIR, env: str = "CappedGuardedMazeDiscrete-v0") -> pd.DataFrame:
     """
     Runs that reached the optimal route and lost it, and what the update before the loss looked like.
@@ -244,8 +220,8 @@ def collapses(study_dir: Path = STUDY_DIR, env: str = "CappedGuardedMazeDiscrete
         arm, algo, seed = log.parts[-6], log.parts[-4], int(log.parts[-2].removeprefix("seed_"))
         if not (log.parent / "done.json").is_file():
             continue
-        table = [row for row in sb3_log_rows(log) if "cvar" in row]
-        cvars = [row["cvar"] for row in table]
+        table = [row for row in sb3_log_rows(log) if "rollout/cvar" in row]
+        cvars = [row["rollout/cvar"] for row in table]
         held = next((i for i in range(2, len(cvars)) if min(cvars[i - 2 : i + 1]) >= threshold), None)
         lost = None if held is None else next((i for i in range(held, len(cvars)) if cvars[i] < -20), None)
         row: dict[str, Any] = {"arm": arm, "algo": algo, "seed": seed, "held_at_steps": math.nan,
@@ -253,15 +229,15 @@ def collapses(study_dir: Path = STUDY_DIR, env: str = "CappedGuardedMazeDiscrete
                                "recovered": bool(len(cvars) >= 10 and sum(cvars[-10:]) / 10 >= threshold),
                                "entropy_before_loss": math.nan, "cap_before_loss": math.nan}  # fmt: skip
         if held is not None:
-            row["held_at_steps"] = table[held]["total_timesteps"]
+            row["held_at_steps"] = table[held]["time/total_timesteps"]
         if lost is not None and lost >= 1:
             before = table[lost - 1]
-            earlier = [r["approx_kl"] for r in table[max(0, lost - 11) : lost - 1] if "approx_kl" in r]
+            earlier = [r["train/approx_kl"] for r in table[max(0, lost - 11) : lost - 1] if "train/approx_kl" in r]
             row.update(
-                lost_at_steps=table[lost]["total_timesteps"],
-                kl_before_loss=before.get("approx_kl", math.nan),
-                entropy_before_loss=-before.get("entropy_loss", math.nan),
-                cap_before_loss=before.get("cap", math.nan),
+                lost_at_steps=table[lost]["time/total_timesteps"],
+                kl_before_loss=before.get("train/approx_kl", math.nan),
+                entropy_before_loss=-before.get("train/entropy_loss", math.nan),
+                cap_before_loss=before.get("rollout/cap", math.nan),
             )
             row["max_kl_earlier"] = max(earlier) if earlier else math.nan
         rows.append(row)

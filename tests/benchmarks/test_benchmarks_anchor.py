@@ -199,11 +199,11 @@ def test_report_gives_both_commands_the_table_and_every_run() -> None:
 
 def test_shipped_row_gives_each_guards_screen_and_latest_block() -> None:
     screens = pd.DataFrame({"arm": ["reference_update_maze_unmasked"] * 2 + ["other"], "seed": [0, 1, 0],
-                            "last10_batch_cvar": [-7.0, -30.0, -5.0]})  # fmt: skip
+                            "last10_batch_cvar": [-7.0, -30.0, -5.0], "success": [True, False, True]})  # fmt: skip
     evaluation = pd.DataFrame({
         "row": ["maze_paper_guard"] * 3 + ["maze_reference_guard"], "block": [1000, 2000, 2000, 1000],
         "seed": [1000, 2000, 2001, 1000], "status": ["done", "done", "unfinished", "done"],
-        "last10_batch_cvar": [-50.0, -8.0, -9.0, -6.0],
+        "last10_batch_cvar": [-50.0, -8.0, -9.0, -6.0], "success": [False, True, True, True],
     })  # fmt: skip
     lines = shipped_row(screens, evaluation)
     assert "| paper | screen `reference_update_maze_unmasked` (selection) | 0-1 | 1/2 | -7.0 -30.0 | -18.50 |" in lines

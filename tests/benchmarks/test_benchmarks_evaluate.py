@@ -162,6 +162,11 @@ def test_exact_cvar_reads_the_rows_env_kwargs_as_the_zoo_does(tmp_path: Path) ->
     value = evaluation_collect.exact_cvar("CappedBetting-v0", "capped_ppo", tmp_path / "model.zip", {"win_prob": "0.88"}, 0.2)
     assert value == pytest.approx(return_distribution("CappedBetting-v0", model, win_prob=0.88).cvar(0.2))
     assert value != pytest.approx(return_distribution("CappedBetting-v0", model, win_prob=0.8).cvar(0.2))
+    greedy = evaluation_collect.exact_cvar(
+        "CappedBetting-v0", "capped_ppo", tmp_path / "model.zip", {"win_prob": "0.88"}, 0.2, deterministic=True
+    )
+    assert greedy == pytest.approx(return_distribution("CappedBetting-v0", model, True, win_prob=0.88).cvar(0.2))
+    assert greedy != pytest.approx(value)
     assert math.isnan(evaluation_collect.exact_cvar("CappedBetting-v0", "capped_ppo", tmp_path / "absent.zip", {}, 0.2))
 
 
@@ -284,22 +289,31 @@ def test_collect_reuses_a_recorded_exact_cvar_and_solves_a_changed_run(
         summary = {"env_steps": 1000, "last10_batch_cvar": last10[logs.seed], "final_batch_cvar": 0.0, "optimum": 8.0}
         return summary, pd.DataFrame({"seed": [logs.seed], "update": [1], "env_steps": [1000], "batch_cvar": [0.0]})
 
-    solved: list[str] = []
+    solved: list[tuple[str, bool]] = []
     monkeypatch.setattr(evaluation_collect, "is_done", lambda run, runs_dir: True)
     monkeypatch.setattr(evaluation_collect, "RunLogs", Logs)
     monkeypatch.setattr(evaluation_collect, "analyse_run", analysed)
-    monkeypatch.setattr(evaluation_collect, "exact_cvar", lambda *args: solved.append(args[2].name) or 1.5)
+    monkeypatch.setattr(evaluation_collect, "exact_cvar", lambda *args: solved.append((args[2].name, args[5])) or 1.5)
     recorded = pd.DataFrame({"row": row.name, "block": 1000, "seed": [1000, 1001], "yaml_hash": "abc",
                              "env_steps": 1000, "last10_batch_cvar": [4.07, 3.0], "status": "done",
-                             "exact_cvar_final": [4.5, 2.5], "exact_cvar_best_model": [4.6, 2.6],
-                             "cpu_time_s": [7.0, 8.0]})  # fmt: skip
+                             "exact_cvar_final": [4.5, 2.5], "exact_cvar_greedy": [4.9, 2.9],
+                             "exact_cvar_best_model": [4.6, 2.6], "cpu_time_s": [7.0, 8.0]})  # fmt: skip
     evaluation, _ = evaluation_collect.collect([entry], tmp_path, (recorded, pd.DataFrame()))
     assert list(evaluation["exact_cvar_final"]) == [4.5, 1.5] and list(evaluation["exact_cvar_best_model"]) == [4.6, 1.5]
+    assert list(evaluation["exact_cvar_greedy"]) == [4.9, 1.5]
     assert list(evaluation["cpu_time_s"]) == [7.0, 1.0]  # the same run keeps its first training's CPU time
-    assert len(solved) == 2  # seed 1001's logs differ from its recorded row: both of its models solved, seed 1000's none
+    # seed 1001's logs differ from its recorded row: its three values solved (the final model twice: stochastic and
+    # greedy, and the best model), seed 1000's none
+    assert sorted(solved) == [("CappedBetting-v0.zip", False), ("CappedBetting-v0.zip", True), ("best_model.zip", False)]
     solved.clear()
     evaluation_collect.collect([{**entry, "yaml_hash": "new"}], tmp_path, (recorded, pd.DataFrame()))
-    assert len(solved) == 4  # another frozen row: nothing reused
+    assert len(solved) == 6  # another frozen row: nothing reused
+    solved.clear()
+    # A row recorded before the greedy column (NaN there): only the greedy value is solved.
+    evaluation, _ = evaluation_collect.collect(
+        [entry], tmp_path, (recorded.assign(exact_cvar_greedy=[math.nan, 2.9]), pd.DataFrame())
+    )
+    assert ("CappedBetting-v0.zip", True) in solved and len(solved) == 4 and evaluation["exact_cvar_final"].iloc[0] == 4.5
 
 
 def test_plan_counts_the_runs_left_and_prices_them_from_recorded_cpu_time() -> None:

@@ -377,3 +377,29 @@ def test_paper_figure_sits_on_the_variant_the_paper_ran() -> None:
     assert math.isnan(table[("CappedLunarLander-v0", "default")])
     assert table[("CappedBetting-v0", "default")] == 2.9
     assert math.isnan(table[("CappedBetting-v0", "win_prob_0.88")])
+
+
+def _write_sb3_tables(path: Path, tables: list[dict[str, float]]) -> None:
+    """Logger tables as SB3 prints them (its HumanOutputFormat, RL Zoo's ``verbose=1`` stdout)."""
+    from stable_baselines3.common.logger import HumanOutputFormat
+
+    with path.open("w") as stream:
+        stream.write("Using cpu device\n")
+        writer = HumanOutputFormat(stream)
+        for table in tables:
+            writer.write(table, {key: None for key in table})
+
+
+def test_sb3_log_rows_keeps_each_key_under_its_section(tmp_path: Path) -> None:
+    # rollout/cvar and exact/cvar share their key: each keeps its own value, under the logger's own name.
+    log = tmp_path / "train.log"
+    _write_sb3_tables(log, [
+        {"rollout/cvar": -14.7, "exact/cvar": -14.8, "exact/cvar_greedy": -12.0, "time/total_timesteps": 20000},
+        {"rollout/cvar": 3.25, "exact/cvar": 4.125, "rollout/cap": 8.22, "time/total_timesteps": 40000},
+        {"train/loss": 1.0},  # a table without time/total_timesteps is left out
+    ])  # fmt: skip
+    rows = logs.sb3_log_rows(log)
+    assert [row["time/total_timesteps"] for row in rows] == [20000, 40000]
+    assert (rows[0]["rollout/cvar"], rows[0]["exact/cvar"], rows[0]["exact/cvar_greedy"]) == (-14.7, -14.8, -12.0)
+    assert (rows[1]["rollout/cvar"], rows[1]["exact/cvar"], rows[1]["rollout/cap"]) == (3.25, 4.12, 8.22)
+    assert "exact/cvar_greedy" not in rows[1] and "cvar" not in rows[0]

@@ -55,3 +55,39 @@ def test_collect_keeps_the_committed_record_of_runs_made_elsewhere(tmp_path: Pat
                                                                      "batch_cvar"]])  # fmt: skip
     # Without the record, nothing: the folders alone are not the record.
     assert screen.collect(tmp_path)[0].empty
+
+
+def test_a_betting_screen_records_the_exact_cvar_of_each_run_and_of_each_update(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Seed 0 logged ExactCVaRCallback's values at each update; seed 1 did not (its curve's exact columns stay NaN).
+    from types import SimpleNamespace
+
+    from tests.benchmarks.test_benchmarks_metrics import _write_sb3_tables
+
+    runs = []
+    for seed in (0, 1):
+        root = tmp_path / f"seed_{seed}"
+        root.mkdir()
+        tables = [{"rollout/cvar": -14.7, "rollout/cap": 0.0, "time/total_timesteps": steps} for steps in (20000, 40000)]
+        if seed == 0:
+            for table, (exact, cap_opt) in zip(tables, ((-14.8, 0.0), (-13.8, 1.5)), strict=True):
+                table.update({"exact/cvar": exact, "exact/cvar_greedy": -12.0, "exact/capped_objective": -3.5,
+                              "exact/capped_optimum": cap_opt})  # fmt: skip
+        _write_sb3_tables(root / "train.log", tables)
+        runs.append(SimpleNamespace(algo="capped_ppo", seed=seed, done={}, root=root, zoo_dir=root / "zoo"))
+    solved = []
+    monkeypatch.setattr(screen, "discover", lambda arm_root: runs)
+    monkeypatch.setattr(screen, "exact_columns", lambda env, algo, zoo_dir, kwargs, alpha: solved.append(
+        (env, zoo_dir.parent.name, kwargs, alpha)) or {"exact_cvar_final": 4.0, "exact_cvar_greedy": 5.0,
+                                                       "exact_cvar_best_model": 3.0})  # fmt: skip
+    row = evaluation_rows.ROWS["betting_088"]
+    summary = pd.DataFrame({"algo": "capped_ppo", "seed": [0, 1], "last10_batch_cvar": [1.0, 2.0]})
+    curve = pd.DataFrame({"algo": "capped_ppo", "seed": [0, 0, 1, 1], "update": [1, 2, 1, 2],
+                          "env_steps": [20000, 40000, 20000, 40000], "batch_cvar": -14.0})  # fmt: skip
+    summary, curve = screen._with_exact(tmp_path, row, summary, curve)
+    assert solved == [("CappedBetting-v0", "seed_0", {"win_prob": "0.88"}, 0.2), ("CappedBetting-v0", "seed_1",
+                      {"win_prob": "0.88"}, 0.2)]  # fmt: skip
+    assert list(summary["exact_cvar_greedy"]) == [5.0, 5.0] and list(summary["last10_batch_cvar"]) == [1.0, 2.0]
+    assert list(curve["exact_cvar"].iloc[:2]) == [-14.8, -13.8] and list(curve["capped_optimum"].iloc[:2]) == [0.0, 1.5]
+    assert curve["exact_cvar"].iloc[2:].isna().all() and list(curve["cap"].iloc[:2]) == [0.0, 0.0]
