@@ -179,6 +179,11 @@ ARMS: dict[str, Arm] = by_name(*(
         ("bs_500", "minibatches of 500 (the row's 50)", ("batch_size:500",), ()),
         ("bs_500_2m", "minibatches of 500 and 2M steps (the row's 1M; the same CPU): twice the episodes, the "
          "entropy penalty from 800k (at the row's 40%)", ("batch_size:500", "n_timesteps:2000000"), (800_000,)),
+        ("bs_500_3m", "minibatches of 500 and 3M steps (about the row's CPU): three times the episodes, the "
+         "entropy penalty from 1.2M (at the row's 40%)", ("batch_size:500", "n_timesteps:3000000"), (1_200_000,)),
+        ("bs_500_sharpen_late", "minibatches of 500, the entropy coefficient -0.1 from 800k (the row's -0.03 from "
+         "400k): the policy explores longer, then concentrates on its best action in the last 20%",
+         ("batch_size:500",), (800_000, -0.1)),
     )
 ))  # fmt: skip
 
