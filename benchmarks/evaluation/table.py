@@ -48,10 +48,9 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
             "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
             "mean_ci95": half, "per_seed": line.per_seed(), "target": row.target,
             "target_met": verdict,
-            "exact_final_mean": float(np.nanmean(done["exact_cvar_final"])) if done["exact_cvar_final"].notna().any()
-            else math.nan,
-            "exact_best_model_mean": float(np.nanmean(done["exact_cvar_best_model"]))
-            if done["exact_cvar_best_model"].notna().any() else math.nan,
+            "exact_final_mean": _mean_of(done, "exact_cvar_final"),
+            "exact_greedy_mean": _mean_of(done, "exact_cvar_greedy"),
+            "exact_best_model_mean": _mean_of(done, "exact_cvar_best_model"),
             "blocks_used": " ".join(str(block) for block in blocks),
         })  # fmt: skip
     # A target on another row's mean: that row's own latest block, once it is finished.
@@ -62,6 +61,13 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
             r["target_met"] = f"(no finished block of {other})" if other not in finished else (
                 "yes" if r["mean"] > finished[other] else "no")  # fmt: skip
     return pd.DataFrame(out)
+
+
+def _mean_of(runs: pd.DataFrame, column: str) -> float:
+    """:return: The mean of a column over the runs that have a value in it (NaN if none has, or no such column)."""
+    if column not in runs or not runs[column].notna().any():
+        return math.nan
+    return float(np.nanmean(runs[column]))
 
 
 def format_mean(mean: float, half: float) -> str:
@@ -84,18 +90,21 @@ def headline_markdown(table: pd.DataFrame) -> list[str]:
     lines = [
         "Each row's latest fresh-seed block (`python -m benchmarks.evaluation.blocks`; protocol: `benchmarks/evaluation.md`).",
         "Value per seed: the mean of the last 10 updates' batch CVaR. *Seeds meeting it*: successes / runs with a",
-        "95% Wilson interval; *mean*: ± the half-width of a 95% Student-t interval. *Exact*: the exact CVaR_α of the",
-        "final policy and of RL Zoo's `best_model.zip` (stochastic policies, `sb3_cvar.exact`), where the env has a",
-        "solver. Every run of a block is listed; *blocks used* shows every block the row has had.",
+        "95% Wilson interval; *mean*: ± the half-width of a 95% Student-t interval. *Exact*: the mean exact CVaR_α of",
+        "the final policy (stochastic), of its greedy version (the most likely action in every state: what a deterministic",
+        "deployment gets; — : a block collected before it was recorded) and of RL Zoo's `best_model.zip` (stochastic),",
+        "`sb3_cvar.exact`, where the env has a solver. Every run of a block is listed; *blocks used* shows every block",
+        "the row has had.",
         "",
         "| row | env | algorithm | variant | block | criterion | seeds meeting it | 95% interval | mean | per seed | "
-        "exact final / best model | target | met | blocks used |",
+        "exact final / greedy / best model | target | met | blocks used |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table.itertuples():
         interval = f"{r.wilson_low:.2f}-{r.wilson_high:.2f}" if math.isfinite(r.wilson_low) else ""
         mean = format_mean(r.mean, r.mean_ci95)
-        exact = (f"{r.exact_final_mean:.2f} / {r.exact_best_model_mean:.2f}"
+        greedy = f"{r.exact_greedy_mean:.2f}" if math.isfinite(r.exact_greedy_mean) else "—"
+        exact = (f"{r.exact_final_mean:.2f} / {greedy} / {r.exact_best_model_mean:.2f}"
                  if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
         lines.append(
             f"| {r.row} | {r.env} | {r.algo} | {r.variant} | {r.block} ({r.runs_done} done) | {r.criterion} | "

@@ -112,6 +112,17 @@ def test_a_mean_target_is_checked_beside_the_fraction() -> None:
     assert evaluation_table.summarise(_evaluation("betting_088", one_below_17), manifest).target_met[0] == "no"
 
 
+def test_the_headline_gives_the_exact_cvar_of_the_final_greedy_and_best_models() -> None:
+    manifest = [{"row": "betting", "block": 1000}]
+    runs = _evaluation("betting", [4.0] * 10).assign(exact_cvar_final=[4.0, 5.0] * 5, exact_cvar_best_model=3.5)
+    # Blocks collected before the greedy column: a dash, where its other two means stay.
+    line = evaluation_table.headline_markdown(evaluation_table.summarise(runs, manifest))[-1]
+    assert line.startswith("| betting |") and "| 4.50 / — / 3.50 |" in line
+    greedy = runs.assign(exact_cvar_greedy=[6.0] * 9 + [np.nan])
+    line = evaluation_table.headline_markdown(evaluation_table.summarise(greedy, manifest))[-1]
+    assert "| 4.50 / 6.00 / 3.50 |" in line
+
+
 def test_every_row_names_a_shipped_yaml_row() -> None:
     for row in evaluation_rows.ROWS.values():
         assert row.env in run_module.yaml_rows(row.algo), f"{row.name}: hyperparams/{row.algo}.yml has no {row.env}"
