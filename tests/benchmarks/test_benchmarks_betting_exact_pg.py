@@ -1,0 +1,52 @@
+"""``benchmarks.diagnoses.betting_exact_pg``: Return Capping's objective on the betting game's whole outcome tree."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+import torch as th
+
+from benchmarks.diagnoses import betting_exact_pg
+from sb3_cvar import CappedPPO
+from sb3_cvar.exact import return_distribution
+
+ENV = "CappedBetting-v0"
+
+
+@pytest.mark.parametrize("cap", [-3.0, 5.0, 25.0])
+def test_the_capped_objective_is_the_enumerated_distributions_capped_mean(cap: float) -> None:
+    # An independent computation: sb3_cvar.exact enumerates the policy's return distribution; its E[min(R, C)].
+    tree = betting_exact_pg.outcome_tree(win_prob=0.8, n_rounds=3)
+    assert [len(layer["obs"]) for layer in tree.layers][:2] == [1, 16]  # 9 bets: the no-bet node and 2 x 8 others
+    agent = CappedPPO("MlpPolicy", gym.make(ENV, win_prob=0.8, n_rounds=3), seed=1, policy_kwargs={"net_arch": [16]})
+    with th.no_grad():  # a policy far from uniform
+        agent.policy.action_net.weight.mul_(300.0)
+    value, entropy = betting_exact_pg.capped_objective(tree, agent.policy, cap)
+    expected = return_distribution(ENV, agent, win_prob=0.8, n_rounds=3).capped_mean(cap)
+    assert float(value) == pytest.approx(expected, rel=1e-5, abs=1e-5) and float(entropy) == 0.0
+
+
+def test_the_gradient_ascends_the_objective_and_the_entropy_term_is_reach_weighted() -> None:
+    tree = betting_exact_pg.outcome_tree(win_prob=0.8, n_rounds=2)
+    agent = CappedPPO("MlpPolicy", gym.make(ENV, win_prob=0.8, n_rounds=2), seed=0, policy_kwargs={"net_arch": [16]})
+    # At SB3's initialisation the policy is uniform over the 9 bets in every state. Round 1 is reached unless the
+    # first bet was all-in (1 in 9) and lost (0.2): the episode ends at wealth 0.
+    _, entropy = betting_exact_pg.capped_objective(tree, agent.policy, 4.0, entropy_weight=1.0)
+    assert float(entropy) == pytest.approx(th.log(th.tensor(9.0)).item() * (1 + (1 - 0.2 / 9)), rel=1e-4)
+    optimiser = th.optim.Adam(agent.policy.parameters(), lr=1e-2)
+    before = float(betting_exact_pg.capped_objective(tree, agent.policy, 4.0)[0])
+    for _ in range(20):
+        value, _ = betting_exact_pg.capped_objective(tree, agent.policy, 4.0)
+        optimiser.zero_grad()
+        (-value).backward()
+        optimiser.step()
+    assert float(betting_exact_pg.capped_objective(tree, agent.policy, 4.0)[0]) > before + 0.1
+
+
+def test_ascend_reports_each_evaluation() -> None:
+    table = betting_exact_pg.ascend(0.8, "track", steps=20, every=10, net_arch={"pi": [16], "vf": [8]})
+    assert table["step"].tolist() == [0, 10, 20] and table["cap"].iloc[0] == 0.0
+    assert (table["capped_objective"] <= table["capped_optimum"] + 1e-6).all()
+    assert betting_exact_pg.markdown(table)[-1].startswith("| 0.8 | track | 0 | 20 |")
+    with pytest.raises(ValueError, match="cap_rule must be 'fixed' or 'track'"):
+        betting_exact_pg.ascend(0.8, "sometimes")
