@@ -51,8 +51,9 @@ _PAPER_MAZE_ROW = ("cap_eta:0.2", "cap_eta_down:None", "initial_cap:None", "targ
 #: The betting rows' callbacks with the exact CVaR of the current policy logged at every update
 #: (``sb3_cvar.callbacks.ExactCVaRCallback``: no sampling error, ~2% of an update's CPU), the entropy coefficient set
 #: to ``sharpen`` at env step ``at`` (the rows' own: -0.03 from 400k).
-def _betting_callbacks(at: int = 400_000, sharpen: float = -0.03) -> str:
-    schedule = {"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": {at: sharpen}}}
+def _betting_callbacks(at: int = 400_000, sharpen: float = -0.03, explore: float | None = None) -> str:
+    steps = {at: sharpen} if explore is None else {0: explore, at: sharpen}  # ``explore``: the coefficient before
+    schedule = {"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": steps}}
     return f"callback:{[schedule, {'sb3_cvar.callbacks.ExactCVaRCallback': {'every': 1, 'capped_optimum': True}}]!r}"
 
 
@@ -181,6 +182,9 @@ ARMS: dict[str, Arm] = by_name(*(
          "entropy penalty from 800k (at the row's 40%)", ("batch_size:500", "n_timesteps:2000000"), (800_000,)),
         ("bs_500_3m", "minibatches of 500 and 3M steps (about the row's CPU): three times the episodes, the "
          "entropy penalty from 1.2M (at the row's 40%)", ("batch_size:500", "n_timesteps:3000000"), (1_200_000,)),
+        ("bs_500_explore_0.01", "minibatches of 500, an entropy bonus of 0.01 until 600k, then the row's -0.03: "
+         "the exact-gradient oracle (diagnoses.betting_exact_pg) stalls without an entropy bonus and climbs with one",
+         ("batch_size:500",), (600_000, -0.03, 0.01)),
         ("bs_500_sharpen_late", "minibatches of 500, the entropy coefficient -0.1 from 800k (the row's -0.03 from "
          "400k): the policy explores longer, then concentrates on its best action in the last 20%",
          ("batch_size:500",), (800_000, -0.1)),
