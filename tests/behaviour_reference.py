@@ -81,7 +81,7 @@ def cases() -> dict[str, tuple[str, str, dict[str, Any]]]:
     # Options no shipped row sets, whose form changes: a linear cap-step schedule, and the uncapped weight.
     maze = found["maskable_capped_ppo/CappedGuardedMaze-v0"][2]
     maze_row = yaml.safe_load((REPO / "hyperparams" / "maskable_capped_ppo.yml").read_text())["CappedGuardedMaze-v0"]
-    linear = {"cap_eta": f"lin_{float(maze_row['cap_eta'])}", "cap_eta_down": f"lin_{float(maze_row['cap_eta_down'])}"}
+    linear = {"cap_eta": f"lin_{float(maze_row['cap_eta'])}", "cap_eta_down": "lin_0.5"}  # the row has no cap_eta_down
     found["maskable_capped_ppo/CappedGuardedMaze-v0+linear_cap_steps"] = (
         "maskable_capped_ppo", "CappedGuardedMaze-v0", {**maze, **linear},
     )  # fmt: skip

@@ -85,11 +85,11 @@ def test_every_arm_starts_from_sb3_training_whatever_the_yaml_row_sets() -> None
     # overrides a YAML row that ships training options.
     parser = argparse.ArgumentParser()
     parser.add_argument("-params", nargs="+", action=StoreDict, default={})
-    # The items as a run passes them, on top of a row (the maze's ships options and an entropy callback, the betting
-    # row an entropy schedule).
+    # The items as a run passes them, on top of a row (the maze's ships training options, the betting row an entropy
+    # schedule).
     maze = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
     betting = yaml_rows("capped_ppo")["CappedBetting-v0"]
-    assert maze["training_options"] and maze["callback"] and betting["callback"]
+    assert maze["training_options"] and betting["callback"]
 
     def parsed(arm: str, row: dict) -> dict:
         return parser.parse_args(["-params", *arm_params(ARMS[arm])]).params
