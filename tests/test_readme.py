@@ -132,7 +132,8 @@ def test_the_results_table_agrees_with_the_headline_table_of_results_md() -> Non
     for name in results.HEADLINE_ROWS:
         row = criteria[name]
         assert row["seeds meeting it"] == f"{blocks.loc[name, 'successes']}/{blocks.loc[name, 'done']}", name
-        assert row["mean"].split(" ± ")[0] == f"{blocks.loc[name, 'mean']:.2f}", name
+        mean = blocks.loc[name, "mean"]  # NaN while a new block has no finished run: RESULTS.md leaves it blank
+        assert row["mean"].split(" ± ")[0] == ("" if mean != mean else f"{mean:.2f}"), name
         assert row["target"] != "comparison", f"{name} is a figure's line, not a shipped row"
 
 

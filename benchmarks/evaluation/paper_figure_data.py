@@ -144,6 +144,12 @@ FIGURES: tuple[PaperFigure, ...] = (
         "goal", "first_best", tuple(line.row for line in _MAZE_LINES),
     ),
     PaperFigure(
+        "paper_maze_unmasked", "Continuous Guarded Maze, the paper's own setting (unmasked, as its code): baselines",
+        (Line("maze_paper_guard", "Return Capping (C^M = -151)"), Line("maze_paper_guard_cvar_ppo", "CVaR-PPO")),
+        "Return Capping outperforms every baseline: all six of its seeds reach the CVaR-optimal policy; of CVaR-PPO's "
+        "six, two reach it, one the risk-neutral policy and three never reach the goal", "first_best",
+    ),
+    PaperFigure(
         "paper_maze_min_caps", "Continuous Guarded Maze, Return Capping (masked): minimum cap",
         _min_caps("maze_paper_guard_masked", "conservative"),
         "the final policy is highly sensitive to the minimum cap, and the lowest cap is best (a high cap converges "

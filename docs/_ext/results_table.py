@@ -31,8 +31,12 @@ _MAZE = (
     f"penalty from 700k steps once the batch CVaR reaches −20 (1e-5 throughout), {_REFERENCE_UPDATE} and KL early stopping"
 )
 
-#: The README's short table: the shipped rows with a target, in this order, with how each differs from the paper.
-HEADLINE_ROWS: dict[str, str] = {
+_MAZE_TODAY = "masked (the paper's code does not mask this maze); otherwise as `maze_paper_guard`"
+_REFERENCE_GUARD = "the reference code's guard (`guard_prob=0.05`, `fixed_guard_cost=64`, `penalty_steps=32`)"
+
+#: The README's short table: the shipped rows with a target, in this order, with how each differs from the paper
+#: (for a row revised since an earlier block: per block, the row as that block ran it).
+HEADLINE_ROWS: dict[str, str | dict[int, str]] = {
     "betting": _BETTING,
     "betting_088": "the reference code's `win_prob=0.88`; otherwise as `betting`",
     "vehicle_masked": f"masked, as the paper's code; {_REFERENCE_UPDATE} and KL early stopping",
@@ -41,12 +45,14 @@ HEADLINE_ROWS: dict[str, str] = {
     "discrete_maze_from_cvar_ppo": "not in the paper: CVaR-PPO for 50k steps, then `discrete_maze` for 50k",
     "maze_paper_guard": "unmasked, as the paper's code; the reference code's PPO update (`training_options`, without "
     "the std floor) and PyTorch's default initialisation",
-    "maze_paper_guard_masked": _MAZE,
-    "maze_paper_guard_masked_from_cvar_ppo": "not in the paper: masked CVaR-PPO for 400k steps, then the row above for 600k",
-    "maze_reference_guard_masked": "the reference code's guard (`guard_prob=0.05`, `fixed_guard_cost=64`, "
-    "`penalty_steps=32`); otherwise as `maze_paper_guard_masked`",
-    "maze_reference_guard_masked_from_cvar_ppo": "not in the paper: masked CVaR-PPO for 400k steps, then the row above "
-    "for 600k",
+    "maze_reference_guard": f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard`",
+    "maze_paper_guard_masked": {1000: _MAZE, 2000: _MAZE_TODAY},
+    "maze_paper_guard_masked_from_cvar_ppo": "not in the paper: masked CVaR-PPO for 400k steps, then the masked row "
+    "of `maze_paper_guard_masked`'s block 1000 for 600k",
+    "maze_reference_guard_masked": {1000: f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard_masked`'s block 1000",
+                                    2000: f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard_masked`"},
+    "maze_reference_guard_masked_from_cvar_ppo": "not in the paper: masked CVaR-PPO for 400k steps, then the row "
+    "of `maze_reference_guard_masked`'s block 1000 for 600k",
     "lunar_lander": "the reference code's `fixed_reset_seed=4`; learning rate decayed to 0 (constant 1e-3)",
 }
 
@@ -123,8 +129,9 @@ def short_table() -> str:
         "| env | row | seeds meeting its criterion | mean | paper | exact optimum | differs from the paper's settings |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name, note in HEADLINE_ROWS.items():
+    for name, notes in HEADLINE_ROWS.items():
         block = blocks.loc[name]
+        note = notes[int(block["block"])] if isinstance(notes, dict) else notes
         criterion = criteria[name]["criterion"]
         lines.append(
             f"| {block['env'].removeprefix('Capped').removesuffix('-v0')} | `{name}` | {block['successes']}/{block['done']} "

@@ -30,11 +30,12 @@ def test_every_line_is_an_evaluation_row_at_its_minimum_cap() -> None:
 
 
 def test_every_paper_figure_has_its_panel() -> None:
-    # Ten result figures (five envs x baselines and minimum caps) and the vehicle's appendix figure.
+    # Ten result figures (five envs x baselines and minimum caps), the vehicle's appendix figure and the continuous
+    # maze's baselines at the paper's own, unmasked setting.
     names = {figure.name for figure in FIGURES}
     for env in ("betting", "vehicle", "maze", "discrete_maze", "lunar_lander"):
         assert {f"paper_{env}_baselines", f"paper_{env}_min_caps"} <= names
-    assert "paper_vehicle_appendix" in names and len(FIGURES) == 11
+    assert {"paper_vehicle_appendix", "paper_maze_unmasked"} <= names and len(FIGURES) == 12
     lander = next(figure for figure in FIGURES if figure.name == "paper_lunar_lander_baselines")
     assert [line.row for line in lander.lines] == ["lunar_lander", "lunar_lander_offset", "lunar_lander_cvar_ppo",
                                                    "lunar_lander_mix", "lunar_lander_ppo"]  # fmt: skip
