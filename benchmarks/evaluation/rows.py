@@ -136,7 +136,7 @@ _BETTING = EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75",
 _VEHICLE = EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
                    min_fraction=0.9)  # fmt: skip
 _MAZE = EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
-                ">= 9/10, mean above masked CVaR-PPO's", min_fraction=0.9,
+                ">= 9/10, mean >= -8, above masked CVaR-PPO's", min_fraction=0.9, min_mean=-8.0,
                 above_row="maze_paper_guard_masked_cvar_ppo")  # fmt: skip
 _DISCRETE = EvalRow("discrete_maze_masked", "CappedGuardedMazeDiscrete-v0", "maskable_capped_ppo", -4.4, _WITHIN_4,
                     ">= 9/10", min_fraction=0.9)  # fmt: skip
