@@ -221,11 +221,25 @@ def test_masked_baselines_load_through_the_zoos_algos(masked_runs: dict[str, Pat
     assert run(["-c", code, *args], tmp_path).stdout.split()[-len(MASKED) :] == list(MASKED.values())
 
 
-@pytest.mark.parametrize(
-    ("algo", "algo_class"), [("maskable_capped_ppo", MaskableCappedPPO), ("maskable_cvar_ppo", MaskableCVaRPPO)]
-)
+def test_masked_return_capping_maze_row_is_the_papers_with_the_reference_update(tmp_path: Path) -> None:
+    # Since issue 41 the masked row is capped_ppo's (the paper's settings and the reference code's update), masked:
+    # no entropy schedule, no KL stop, the paper's eta; its training options reach config.yml and the model.
+    run(train_args("maskable_capped_ppo", "CappedGuardedMaze-v0", 256, SMALL), tmp_path)
+    (run_dir,) = (tmp_path / "logs" / "maskable_capped_ppo").iterdir()
+    with open(run_dir / "CappedGuardedMaze-v0" / "config.yml") as file:
+        config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
+    row = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
+    unmasked = yaml_rows("capped_ppo")["CappedGuardedMaze-v0"]
+    assert "callback" not in config and "callback" not in row and row == unmasked
+    model = MaskableCappedPPO.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
+    assert model.training_options == TrainingOptions(**row["training_options"])
+    assert model.cap_eta == 0.2 and model.target_kl is None and model.cap_eta_down is None
+
+
+@pytest.mark.parametrize(("algo", "algo_class"), [("maskable_cvar_ppo", MaskableCVaRPPO)])
 def test_masked_maze_rows_carry_their_per_run_entropy_penalty(algo: str, algo_class: type, tmp_path: Path) -> None:
-    # The continuous maze's shipped rows: the entropy penalty keyed on the batch CVaR reaches config.yml and the model.
+    # Masked CVaR-PPO's continuous-maze row: the entropy penalty keyed on the batch CVaR reaches config.yml and the
+    # model.
     run(train_args(algo, "CappedGuardedMaze-v0", 256, SMALL), tmp_path)
     (run_dir,) = (tmp_path / "logs" / algo).iterdir()
     with open(run_dir / "CappedGuardedMaze-v0" / "config.yml") as file:
