@@ -133,7 +133,7 @@ def capped_objective(
 
 
 def ascend(
-    win_prob: float, cap_rule: str, entropy_weight: float = 0.0, entropy_share: float = 0.0, steps: int = 3000,
+    win_prob: float, cap_rule: str, entropy_weight: float = 0.0, entropy_share: float = 0.0, steps: int = 2000,
     every: int = 250, cap_every: int = 10, learning_rate: float = 1e-3, net_arch: dict | None = None, seed: int = 0,
 ) -> pd.DataFrame:  # fmt: skip
     """
@@ -162,6 +162,7 @@ def ascend(
                       policy_kwargs={"net_arch": net_arch or NET_ARCH, "activation_fn": nn.ReLU})  # fmt: skip
     optimiser = th.optim.Adam(agent.policy.parameters(), lr=learning_rate)
     cap = optimum.var if cap_rule == "fixed" else 0.0
+    capped_optima: dict[float, float] = {}  # cap -> the optimal E[min(R, C)] (one backward induction per cap)
     rows = []
     for step in range(steps + 1):
         if cap_rule == "track" and step and step % cap_every == 0:
@@ -172,7 +173,7 @@ def ascend(
             rows.append({
                 "win_prob": win_prob, "cap_rule": cap_rule, "beta": entropy_weight, "beta_share": entropy_share,
                 "step": step, "cap": cap, "capped_objective": float(value.detach()),
-                "capped_optimum": capped_optimum(ENV, cap, **kwargs).capped_value,
+                "capped_optimum": capped_optima.setdefault(cap, capped_optimum(ENV, cap, **kwargs).capped_value),
                 "cvar": return_distribution(ENV, agent, **kwargs).cvar(ALPHA),
                 "cvar_greedy": return_distribution(ENV, agent, deterministic=True, **kwargs).cvar(ALPHA),
                 "optimum": optimum.cvar,
@@ -215,7 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: 0.
     """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=3000, help="Adam steps per run")
+    parser.add_argument("--steps", type=int, default=2000, help="Adam steps per run")
     parser.add_argument("--update-results", action="store_true", help="write benchmarks/results/betting_exact_pg.md")
     args = parser.parse_args(argv)
     th.set_num_threads(1)

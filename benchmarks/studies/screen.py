@@ -168,11 +168,11 @@ ARMS: dict[str, Arm] = by_name(*(
         "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW,
         row="maze_paper_guard_masked"),
 ), *(
-    # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the shipped rows' gap is
-    # optimisation precision (results/betting_gap.md, betting_signal.md); the row's policy network fitted to the
-    # CVaR-optimal policy by supervised learning on its 30 reachable states reaches 6.6 stochastic at 0.04 nats, so the
-    # network is not the limit. Minibatches of 50 give 4,000 noisy gradient steps per update (~60% of the row's CPU);
-    # 500 give the same epochs on a tenth of the steps, each ten times less noisy, and free CPU for more episodes.
+    # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
+    # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
+    # (results/betting_gap.md, betting_exact_pg.md). Minibatches of 50 give 4,000 gradient steps per update (~60% of
+    # the row's CPU); 500 give the same epochs on a tenth of the steps, each on ten times the samples, and free CPU for
+    # more episodes.
     Arm(f"{name}{suffix}", purpose, (*params, _betting_callbacks(*schedule)), row=row)
     for suffix, row in (("_betting", "betting"), ("_betting_088", "betting_088"))
     for name, purpose, params, schedule in (
