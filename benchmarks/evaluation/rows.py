@@ -48,6 +48,10 @@ class EvalRow:
     :param above_row: A row whose latest block's mean this row's must exceed for the target (its own block).
     :param block_size: Seeds of the row's blocks: :data:`BLOCK_SIZE` for a row with a target, down to
         :data:`FIGURE_BLOCK_SIZE` for a line that only a figure draws (the paper's seeds where it states them).
+    :param exact_min_seed: Where the env has an exact solver (:data:`EXACT_ENVS`), the lowest exact CVaR of a final
+        policy (stochastic; the ``exact_cvar_final`` column) any seed of the block may have for the target
+        (``None``: no such target).
+    :param exact_min_mean: The lowest mean of the block's ``exact_cvar_final`` for the target (``None``: none).
     """
 
     name: str
@@ -65,11 +69,15 @@ class EvalRow:
     x_offset: int = 0
     above_row: str | None = None
     block_size: int = BLOCK_SIZE
+    exact_min_seed: float | None = None
+    exact_min_mean: float | None = None
 
     def __post_init__(self) -> None:
         if self.block_size < self.least_block_size:
             raise ValueError(f"{self.name}: block_size must be >= {self.least_block_size} for target {self.target!r}, "
                              f"got {self.block_size}")  # fmt: skip
+        if (self.exact_min_seed is not None or self.exact_min_mean is not None) and self.env not in EXACT_ENVS:
+            raise ValueError(f"{self.name}: an exact target needs an env with an exact solver {EXACT_ENVS}, got {self.env}")
 
     @property
     def least_block_size(self) -> int:
@@ -132,7 +140,11 @@ def continued(main: EvalRow, algo: str, first_steps: int, then_steps: int) -> Ev
 
 _WITHIN_4 = "within 10% of -4"
 _LANDER = (("fixed_reset_seed", "4"),)
-_BETTING = EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75", "mean >= 3.75", min_mean=3.75)
+#: The betting rows' targets: issue 26's on the batch CVaR, and issue 44's on the exact CVaR of the final stochastic
+#: policies (90% of the optimum, 6.8918 at p = 0.8 and 23.8834 at p = 0.88, in the mean).
+_BETTING = EvalRow("betting", "CappedBetting-v0", "capped_ppo", 3.75, ">= 3.75",
+                   "mean >= 3.75; exact: mean >= 6.2, every seed >= 5.5", min_mean=3.75, exact_min_seed=5.5,
+                   exact_min_mean=6.2)  # fmt: skip
 _VEHICLE = EvalRow("vehicle_masked", "CappedAutonomousVehicle-v0", "maskable_capped_ppo", 26.0, ">= 26.0", ">= 9/10",
                    min_fraction=0.9)  # fmt: skip
 _MAZE = EvalRow("maze_paper_guard_masked", "CappedGuardedMaze-v0", "maskable_capped_ppo", -20.0, "guard-avoiding (>= -20)",
@@ -179,8 +191,9 @@ ROWS: dict[str, EvalRow] = _rows(
     _REFERENCE_FROM_CVAR_PPO,
     _MAZE,
     _MAZE_FROM_CVAR_PPO,
-    EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17", "every seed >= 17, mean >= 20.5",
-            (("win_prob", "0.88"),), 1.0, 20.5),
+    EvalRow("betting_088", "CappedBetting-v0", "capped_ppo", 17.0, ">= 17",
+            "every seed >= 17, mean >= 20.5; exact: mean >= 21.5, every seed >= 20.5", (("win_prob", "0.88"),), 1.0,
+            20.5, exact_min_seed=20.5, exact_min_mean=21.5),
     _BETTING,
     _LUNAR,
     EvalRow("maze_paper_guard_masked_cvar_ppo", "CappedGuardedMaze-v0", "maskable_cvar_ppo", -20.0,

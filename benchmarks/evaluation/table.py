@@ -39,6 +39,7 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
         met = n == len(latest) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
         if row.min_mean is not None:
             met = met and mean >= row.min_mean
+        met = met and _exact_target_met(done, row.exact_min_seed, row.exact_min_mean)
         verdict = ("yes" if met else "no") if n == len(latest) else "(block unfinished)"
         if row.target == FIGURE_LINE and n == len(latest):
             verdict = "n/a (a figure's line)"
@@ -61,6 +62,21 @@ def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFram
             r["target_met"] = f"(no finished block of {other})" if other not in finished else (
                 "yes" if r["mean"] > finished[other] else "no")  # fmt: skip
     return pd.DataFrame(out)
+
+
+def _exact_target_met(runs: pd.DataFrame, min_seed: float | None, min_mean: float | None) -> bool:
+    """
+    :param runs: A block's finished runs.
+    :param min_seed: Lowest ``exact_cvar_final`` of any run (``None``: no such target).
+    :param min_mean: Lowest mean ``exact_cvar_final`` (``None``: no such target).
+    :return: Whether the exact target holds; a run without an exact value fails a target that needs one.
+    """
+    if min_seed is None and min_mean is None:
+        return True
+    values = runs["exact_cvar_final"] if "exact_cvar_final" in runs else pd.Series(np.nan, index=runs.index)
+    if values.isna().any() or values.empty:
+        return False
+    return (min_seed is None or bool(values.min() >= min_seed)) and (min_mean is None or bool(values.mean() >= min_mean))
 
 
 def _mean_of(runs: pd.DataFrame, column: str) -> float:

@@ -44,6 +44,8 @@ _REFERENCE_PPO = ("cap_eta:0.2", "target_kl:None")
 _REFERENCE_UPDATE = ("vf_coef:1.0", "training_options:" + repr({
     "reward_scale": 0.00390625, "advantage_normalization": "rollout", "recompute_advantages": True, "value_loss": "huber",
 }))  # fmt: skip
+#: The rows' network with PyTorch's default init (the reference code's; SB3 initialises orthogonally).
+_REFERENCE_NET = f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'"
 #: The masked continuous maze's row put back to the paper's settings (eta 0.2 from the minimum cap, no KL stop, no
 #: entropy schedule, permutation minibatches, no std floor) with the reference code's update.
 _PAPER_MAZE_ROW = ("cap_eta:0.2", "cap_eta_down:None", "initial_cap:None", "target_kl:None", "callback:None",
@@ -155,7 +157,7 @@ ARMS: dict[str, Arm] = by_name(*(
     Arm("reference_update_maze_unmasked", "the reference code's PPO update (rewards / 256, "
         "advantages standardised over the rollout and recomputed every epoch, Huber value loss with weight 1) and "
         "PyTorch's default init, on the paper's own row",
-        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'"), row="maze_paper_guard"),
+        (*_REFERENCE_UPDATE, _REFERENCE_NET), row="maze_paper_guard"),
     Arm("eps_maze_unmasked", "Adam eps 1e-5 (SB3's PPO default, lost when a row sets "
         "optimizer_kwargs), on the paper's own row", (_adam("1e-5", ortho=True),), row="maze_paper_guard"),
     # The twenty-fourth session's: the same update at the reference code's own guard, and on the masked row started
@@ -163,7 +165,7 @@ ARMS: dict[str, Arm] = by_name(*(
     # stopping, the late entropy penalty, minibatches with replacement, the advantage std floor).
     Arm("reference_update_reference_unmasked", "reference_update_maze_unmasked at the "
         "reference code's own guard (its defaults: present w.p. 0.05, cost 64, first 32 steps penalised)",
-        (*_REFERENCE_UPDATE, f"policy_kwargs:'dict({_NET}, optimizer_kwargs=dict(fused=True))'"), row="maze_reference_guard"),
+        (*_REFERENCE_UPDATE, _REFERENCE_NET), row="maze_reference_guard"),
     Arm("reference_update_maze_masked", "the masked row started again from the paper's "
         "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW,
         row="maze_paper_guard_masked"),
@@ -188,6 +190,15 @@ ARMS: dict[str, Arm] = by_name(*(
         ("bs_500_sharpen_late", "minibatches of 500, the entropy coefficient -0.1 from 800k (the row's -0.03 from "
          "400k): the policy explores longer, then concentrates on its best action in the last 20%",
          ("batch_size:500",), (800_000, -0.1)),
+        # The twenty-sixth session's: the betting rows are the last to train with SB3's update (the maze, vehicle and
+        # discrete-maze rows carry the reference code's since it fixed the continuous maze's paper row, 0/3 -> 3/3).
+        # Minibatch advantage standardisation over 50 (or 500) samples of a capped reward is noisy where the tail is
+        # thin; the reference code standardises over the whole rollout.
+        ("ref_update_bs_500", "minibatches of 500 with the reference code's PPO update (rewards / 256, advantages "
+         "standardised over the rollout and recomputed every epoch, Huber value loss with weight 1, PyTorch's init)",
+         ("batch_size:500", *_REFERENCE_UPDATE, _REFERENCE_NET), ()),
+        ("ref_update_bs_500_explore_0.01", "ref_update_bs_500 with bs_500_explore_0.01's entropy bonus of 0.01 until "
+         "600k", ("batch_size:500", *_REFERENCE_UPDATE, _REFERENCE_NET), (600_000, -0.03, 0.01)),
     )
 ))  # fmt: skip
 

@@ -105,11 +105,31 @@ def test_headline_uses_the_latest_block_and_the_rows_target() -> None:
 
 def test_a_mean_target_is_checked_beside_the_fraction() -> None:
     manifest = [{"row": "betting_088", "block": 1000}]
+    exact = {"exact_cvar_final": 22.0}  # the exact target met, so that only the batch target decides
     every_seed_above_17 = [20.0] * 10  # all >= 17, but the mean is below 20.5
-    assert evaluation_table.summarise(_evaluation("betting_088", every_seed_above_17), manifest).target_met[0] == "no"
-    assert evaluation_table.summarise(_evaluation("betting_088", [21.0] * 10), manifest).target_met[0] == "yes"
+    summarise = evaluation_table.summarise
+    assert summarise(_evaluation("betting_088", every_seed_above_17).assign(**exact), manifest).target_met[0] == "no"
+    assert summarise(_evaluation("betting_088", [21.0] * 10).assign(**exact), manifest).target_met[0] == "yes"
     one_below_17 = [21.5] * 9 + [16.0]
-    assert evaluation_table.summarise(_evaluation("betting_088", one_below_17), manifest).target_met[0] == "no"
+    assert summarise(_evaluation("betting_088", one_below_17).assign(**exact), manifest).target_met[0] == "no"
+
+
+def test_the_betting_rows_exact_target_every_seed_and_the_mean() -> None:
+    # Issue 44's target on the exact CVaR of the final policies: mean >= 21.5 and every seed >= 20.5 at p = 0.88.
+    manifest = [{"row": "betting_088", "block": 1000}]
+    runs = _evaluation("betting_088", [21.0] * 10)  # the batch target met
+
+    def verdict(exact: list[float]) -> str:
+        return evaluation_table.summarise(runs.assign(exact_cvar_final=exact), manifest).target_met[0]
+
+    assert verdict([21.6] * 10) == "yes"
+    assert verdict([21.4] * 10) == "no"  # every seed >= 20.5, the mean below 21.5
+    assert verdict([22.5] * 9 + [20.4]) == "no"  # the mean 22.29, one seed below 20.5
+    assert verdict([21.6] * 9 + [np.nan]) == "no"  # a run without its exact value cannot meet it
+    # A row without an exact target is judged on the batch CVaR alone, and only an exact env may have one.
+    assert evaluation_rows.ROWS["discrete_maze_masked"].exact_min_mean is None
+    with pytest.raises(ValueError, match="exact target needs an env with an exact solver"):
+        evaluation_rows.EvalRow("x", "CappedGuardedMaze-v0", "capped_ppo", 0.0, ">= 0", ">= 9/10", exact_min_mean=1.0)
 
 
 def test_the_headline_gives_the_exact_cvar_of_the_final_greedy_and_best_models() -> None:
