@@ -8,8 +8,9 @@ computed on it by backward induction in torch (:func:`capped_objective`), so its
 gradient of Return Capping's objective. Adam (the rows' optimiser, learning rate 1e-3) ascends it from the rows'
 initialisation, optionally with an entropy bonus ``β · Σ_s d(s) H(π(·|s))`` (``d``: the reach probability of each
 node) for the first part of the steps, at either a fixed cap (the optimal VaR_0.2: the cap the paper's result
-needs) or a cap that follows the exact VaR_0.2 of the current policy every ``cap_every`` steps (the rows' η = 1
-rule, without its sampling error). The exact CVaR_0.2 of the policy is followed as it trains.
+needs), a cap that follows the exact VaR_0.2 of the current policy every ``cap_every`` steps (the rows' η = 1
+rule, without its sampling error), or a cap that climbs the Rockafellar-Uryasev objective's slope (:func:`ru_cap_step`:
+a cap that keeps rising while the policy follows it). The exact CVaR_0.2 of the policy is followed as it trains.
 
 If this noise-free ascent reaches the optimum, the rows' gap is sampling error; if it stalls, the gap is in the
 objective's landscape for this policy class and optimiser (softmax policies that turn deterministic on a wrong bet
@@ -34,17 +35,18 @@ from torch import nn
 from benchmarks.paths import RESULTS_DIR
 from sb3_cvar import CappedPPO
 from sb3_cvar.exact import capped_optimum, optimal_cvar, return_distribution
+from sb3_cvar.exact.distribution import ReturnDistribution
 from sb3_cvar.exact.model import round_key
 from sb3_cvar.exact.solve import finite_model
 
-__all__ = ["OutcomeTree", "ascend", "capped_objective", "main", "outcome_tree"]
+__all__ = ["OutcomeTree", "ascend", "capped_objective", "main", "outcome_tree", "ru_cap_step"]
 
 ENV = "CappedBetting-v0"
 ALPHA = 0.2
 NET_ARCH = {"pi": [256, 256], "vf": [256, 256]}
 #: The runs of ``--update-results``: (win probability, cap rule, entropy bonus β, share of the steps it lasts).
 RUNS = ((0.8, "fixed", 0.0, 0.0), (0.8, "fixed", 0.1, 0.7), (0.8, "track", 0.0, 0.0), (0.8, "track", 0.1, 0.7),
-        (0.88, "fixed", 0.0, 0.0), (0.88, "track", 0.1, 0.7))  # fmt: skip
+        (0.8, "ru", 0.0, 0.0), (0.8, "ru", 0.1, 0.7), (0.88, "fixed", 0.0, 0.0), (0.88, "track", 0.1, 0.7))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -132,16 +134,36 @@ def capped_objective(
     return value[0], entropy
 
 
+def ru_cap_step(returns: ReturnDistribution, cap: float, step: float, alpha: float) -> float:
+    """
+    One step up the Rockafellar-Uryasev objective ``C - E[(C - R)+] / α`` in ``C``, along its slope just below ``C``.
+
+    :param returns: The return distribution of the current policy.
+    :param cap: The current cap ``C``.
+    :param step: The step (return units per unit of slope).
+    :param alpha: The CVaR level ``α``.
+    :return: ``C + step · (1 - P(R < C) / α)``.
+    """
+    below = float(returns.probs[returns.values < cap - 1e-9].sum())
+    return cap + step * (1.0 - below / alpha)
+
+
 def ascend(
     win_prob: float, cap_rule: str, entropy_weight: float = 0.0, entropy_share: float = 0.0, steps: int = 2000,
     every: int = 250, cap_every: int = 10, learning_rate: float = 1e-3, net_arch: dict | None = None, seed: int = 0,
+    ru_step: float = 1.0,
 ) -> pd.DataFrame:  # fmt: skip
     """
     Adam on the exact capped objective, from the betting rows' network and initialisation.
 
     :param win_prob: The game's win probability.
     :param cap_rule: ``"fixed"``: the cap is the optimal VaR_0.2 throughout; ``"track"``: it starts at 0 and is set to
-        the exact VaR_0.2 of the current policy (floored at 0, the rows' minimum cap) every ``cap_every`` steps.
+        the exact VaR_0.2 of the current policy (floored at 0, the rows' minimum cap) every ``cap_every`` steps;
+        ``"ru"``: it starts at 0 and every ``cap_every`` steps climbs the Rockafellar-Uryasev objective
+        ``C - E[(C - R)+] / α`` of the current policy along its slope just below ``C``, ``1 - P(R < C) / α``:
+        ``C <- max(C + ru_step · (1 - P(R < C) / α), 0)`` (exact ``P``). At ``C = VaR`` that slope is >= 0, so the cap
+        is pushed past the policy's VaR whenever the policy keeps less than ``α`` of its returns below ``C``: a cap
+        that keeps rising while the policy follows it.
     :param entropy_weight: The entropy bonus β (0: none).
     :param entropy_share: The share of the steps that carry it.
     :param steps: Adam steps.
@@ -150,11 +172,12 @@ def ascend(
     :param learning_rate: Adam's learning rate.
     :param net_arch: The network (default: the rows').
     :param seed: Seed of the initialisation.
+    :param ru_step: The ``"ru"`` rule's step (return units per unit of slope).
     :return: One row per evaluation: ``win_prob, cap_rule, beta, step, cap, capped_objective, capped_optimum,
         cvar, cvar_greedy, optimum``.
     """
-    if cap_rule not in ("fixed", "track"):
-        raise ValueError(f"cap_rule must be 'fixed' or 'track', got {cap_rule!r}")
+    if cap_rule not in ("fixed", "track", "ru"):
+        raise ValueError(f"cap_rule must be 'fixed', 'track' or 'ru', got {cap_rule!r}")
     kwargs = {"win_prob": win_prob}
     optimum = optimal_cvar(ENV, ALPHA, **kwargs)
     tree = outcome_tree(**kwargs)
@@ -165,8 +188,12 @@ def ascend(
     capped_optima: dict[float, float] = {}  # cap -> the optimal E[min(R, C)] (one backward induction per cap)
     rows = []
     for step in range(steps + 1):
-        if cap_rule == "track" and step and step % cap_every == 0:
-            cap = max(return_distribution(ENV, agent, **kwargs).var(ALPHA), 0.0)
+        if cap_rule != "fixed" and step and step % cap_every == 0:
+            returns = return_distribution(ENV, agent, **kwargs)
+            if cap_rule == "track":
+                cap = max(returns.var(ALPHA), 0.0)
+            else:
+                cap = max(ru_cap_step(returns, cap, ru_step, ALPHA), 0.0)
         beta = entropy_weight if step < entropy_share * steps else 0.0
         value, entropy = capped_objective(tree, agent.policy, cap, beta)
         if step % every == 0 or step == steps:
@@ -193,7 +220,9 @@ def markdown(table: pd.DataFrame) -> list[str]:
              "Adam at lr 1e-3 on the exact E[min(R, C)] (no sampling), an entropy bonus β for the first share of the "
              "steps where given;",
              "the cap fixed at the optimal VaR_0.2, or following the exact VaR_0.2 of the policy every 10 steps from 0 "
-             "(*track*). Exact CVaR_0.2",
+             "(*track*), or every 10 steps",
+             "one step up the Rockafellar-Uryasev slope from 0 (*ru*: C <- max(C + 1 - P(R < C) / 0.2, 0), exact P). "
+             "Exact CVaR_0.2",
              "of the stochastic policy and its greedy version; the capped objective beside its optimum at that cap.", "",
              "| p | cap | β (share) | Adam steps | cap value | E[min(R, C)] / optimum at C | CVaR stochastic | "
              "CVaR greedy | optimum |",

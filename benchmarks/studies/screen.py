@@ -193,7 +193,8 @@ ARMS: dict[str, Arm] = by_name(*(
         # The twenty-sixth session's: the betting rows are the last to train with SB3's update (the maze, vehicle and
         # discrete-maze rows carry the reference code's since it fixed the continuous maze's paper row, 0/3 -> 3/3).
         # Minibatch advantage standardisation over 50 (or 500) samples of a capped reward is noisy where the tail is
-        # thin; the reference code standardises over the whole rollout.
+        # thin; the reference code standardises over the whole rollout. Seeds 0-2 (study_findings.md): neither arm is at
+        # least the shipped row at both win probabilities (explore: 4.45 against 4.41, 21.28 against 21.36).
         ("ref_update_bs_500", "minibatches of 500 with the reference code's PPO update (rewards / 256, advantages "
          "standardised over the rollout and recomputed every epoch, Huber value loss with weight 1, PyTorch's init)",
          ("batch_size:500", *_REFERENCE_UPDATE, _REFERENCE_NET), ()),

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch as th
 
 from benchmarks.diagnoses import betting_exact_pg
 from sb3_cvar import CappedPPO
 from sb3_cvar.exact import return_distribution
+from sb3_cvar.exact.distribution import ReturnDistribution
 
 ENV = "CappedBetting-v0"
 
@@ -48,5 +50,21 @@ def test_ascend_reports_each_evaluation() -> None:
     assert table["step"].tolist() == [0, 10, 20] and table["cap"].iloc[0] == 0.0
     assert (table["capped_objective"] <= table["capped_optimum"] + 1e-6).all()
     assert betting_exact_pg.markdown(table)[-1].startswith("| 0.8 | track | 0 | 20 |")
-    with pytest.raises(ValueError, match="cap_rule must be 'fixed' or 'track'"):
+    with pytest.raises(ValueError, match="cap_rule must be 'fixed', 'track' or 'ru'"):
         betting_exact_pg.ascend(0.8, "sometimes")
+
+
+def test_the_ru_cap_step_climbs_the_rockafellar_uryasev_slope() -> None:
+    returns = ReturnDistribution(np.array([-16.0, 0.0, 8.0, 24.0]), np.array([0.1, 0.05, 0.35, 0.5]))
+    step = betting_exact_pg.ru_cap_step
+    assert step(returns, 8.0, 2.0, 0.2) == pytest.approx(8.0 + 2.0 * (1 - 0.15 / 0.2))  # P(R < 8) = 0.15 < alpha: up
+    assert step(returns, 0.0, 1.0, 0.2) == pytest.approx(0.5)  # P(R < 0) = 0.1; an atom at C is not below it
+    assert step(returns, -20.0, 1.0, 0.2) == pytest.approx(-19.0)  # nothing below: slope 1
+    assert step(returns, 24.0, 2.0, 0.2) == pytest.approx(24.0 - 3.0)  # P(R < 24) = 0.5 > alpha: down
+    # The step's sign is that of the RU objective C - E[(C - R)+] / alpha's slope just below C (at C = VaR = 8 it
+    # rises into C and falls after it: the rule pushes the cap past a policy's VaR, for the policy to follow).
+
+    def ru(cap: float) -> float:
+        return cap - float(np.dot(np.maximum(cap - returns.values, 0.0), returns.probs)) / 0.2
+
+    assert ru(8.0) > ru(7.9) and ru(8.1) < ru(8.0) and ru(24.0) < ru(23.9)
