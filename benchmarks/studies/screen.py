@@ -169,6 +169,15 @@ ARMS: dict[str, Arm] = by_name(*(
     Arm("reference_update_maze_masked", "the masked row started again from the paper's "
         "settings with reference_update_maze_unmasked's update: the unmasked candidate, masked", _PAPER_MAZE_ROW,
         row="maze_paper_guard_masked"),
+    # The twenty-sixth session's: every miss of the reference guard's blocks (unmasked 5/10, masked 7/10) is the -32
+    # plateau, where more than alpha of the episodes time out at -32, the cap sits there and the CVaR itself is flat. A
+    # cap that started above every return took the old masked row out of it on 6/6 seeds (nineteenth session,
+    # rfk_eta_0.5_ic_16); on the paper guard a high early cap went with the guard route under SB3's update. Both
+    # guards share the unmasked row, so both are screened. Seeds 0-2: 3/3 guard-avoiding on each (study_findings.md).
+    *(Arm(f"ic_16_{guard}", "the cap starting at 16, above every return (the row's at the minimum cap -151), "
+          "coming down by the row's eta 0.2: the policy learns to reach the goal before the cap reaches the plateau",
+          ("initial_cap:16.0",), row=row) for guard, row in (("reference", "maze_reference_guard"),
+                                                            ("paper", "maze_paper_guard"))),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
