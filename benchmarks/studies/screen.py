@@ -173,7 +173,8 @@ ARMS: dict[str, Arm] = by_name(*(
     # plateau, where more than alpha of the episodes time out at -32, the cap sits there and the CVaR itself is flat. A
     # cap that started above every return took the old masked row out of it on 6/6 seeds (nineteenth session,
     # rfk_eta_0.5_ic_16); on the paper guard a high early cap went with the guard route under SB3's update. Both
-    # guards share the unmasked row, so both are screened. Seeds 0-2: 3/3 guard-avoiding on each (study_findings.md).
+    # guards share the unmasked row, so both are screened. Reference guard 6/6, paper guard 4/4 guard-avoiding
+    # (study_findings.md).
     *(Arm(f"ic_16_{guard}", "the cap starting at 16, above every return (the row's at the minimum cap -151), "
           "coming down by the row's eta 0.2: the policy learns to reach the goal before the cap reaches the plateau",
           ("initial_cap:16.0",), row=row) for guard, row in (("reference", "maze_reference_guard"),
