@@ -32,6 +32,7 @@ import pandas as pd
 import torch as th
 from torch import nn
 
+from benchmarks.diagnoses.betting_runs import probability_below
 from benchmarks.paths import RESULTS_DIR
 from sb3_cvar import CappedPPO
 from sb3_cvar.exact import capped_optimum, optimal_cvar, return_distribution
@@ -144,8 +145,7 @@ def ru_cap_step(returns: ReturnDistribution, cap: float, step: float, alpha: flo
     :param alpha: The CVaR level ``α``.
     :return: ``C + step · (1 - P(R < C) / α)``.
     """
-    below = float(returns.probs[returns.values < cap - 1e-9].sum())
-    return cap + step * (1.0 - below / alpha)
+    return cap + step * (1.0 - probability_below(returns, cap) / alpha)
 
 
 def ascend(

@@ -35,7 +35,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.analysis.summary import merge_rows, read_committed
-from benchmarks.diagnoses.betting_runs import ENV, finished_models
+from benchmarks.diagnoses.betting_runs import ENV, finished_models, probability_below
 from benchmarks.paths import RESULTS_DIR
 from sb3_cvar.exact import OptimalCVaR, capped_optimum, optimal_cvar, return_distribution
 
@@ -101,7 +101,7 @@ def cap_map() -> pd.DataFrame:
             result = capped_optimum(ENV, cap, win_prob=win_prob)
             distribution = result.distribution
             var = distribution.var(ALPHA)
-            below = float(distribution.probs[distribution.values < cap].sum())
+            below = probability_below(distribution, cap)
             rows.append({
                 "win_prob": win_prob, "cap": cap, "cap_is_optimal_var": cap == optimum.var,
                 "var": var, "cvar": distribution.cvar(ALPHA), "mean": distribution.mean,

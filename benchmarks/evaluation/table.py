@@ -73,9 +73,9 @@ def _exact_target_met(runs: pd.DataFrame, min_seed: float | None, min_mean: floa
     """
     if min_seed is None and min_mean is None:
         return True
-    values = runs["exact_cvar_final"] if "exact_cvar_final" in runs else pd.Series(np.nan, index=runs.index)
-    if values.isna().any() or values.empty:
+    if "exact_cvar_final" not in runs or runs.empty or runs["exact_cvar_final"].isna().any():
         return False
+    values = runs["exact_cvar_final"]
     return (min_seed is None or bool(values.min() >= min_seed)) and (min_mean is None or bool(values.mean() >= min_mean))
 
 
