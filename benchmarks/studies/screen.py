@@ -179,6 +179,13 @@ ARMS: dict[str, Arm] = by_name(*(
           "coming down by the row's eta 0.2: the policy learns to reach the goal before the cap reaches the plateau",
           ("initial_cap:16.0",), row=row) for guard, row in (("reference", "maze_reference_guard"),
                                                             ("paper", "maze_paper_guard"))),
+    # The twenty-seventh session's: the unmasked row took the cap from 16 (its blocks 2000); the masked row is the same
+    # row with the grid's action masks, and its reference-guard block 2000 misses (7/10) on the same -32 plateau. The
+    # rule: the masked row takes the cap from 16 if seeds 0-2 of both guards are guard-avoiding (>= -20) and none of the
+    # six is on the plateau; otherwise it stays as frozen.
+    *(Arm(f"ic_16_{guard}_masked", "the masked row with the cap starting at 16, above every return, as the unmasked row",
+          ("initial_cap:16.0",), row=row) for guard, row in (("reference", "maze_reference_guard_masked"),
+                                                             ("paper", "maze_paper_guard_masked"))),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
