@@ -16,7 +16,16 @@ If this noise-free ascent reaches the optimum, the rows' gap is sampling error; 
 objective's landscape for this policy class and optimiser (softmax policies that turn deterministic on a wrong bet
 get no gradient to leave it), and larger batches alone cannot close it.
 
+With ``--table`` the policy is a table instead (:class:`TablePolicy`: one vector of logits per observation of the
+tree, all 0 at the start, so uniform, as the network's initialisation nearly is), ascended by Adam at 1e-2: Adam
+scales each parameter's step by its own gradient's size, so a rarely reached node's logits move as fast as the root's,
+and no shared weights carry one node's update to another. What the table reaches with the optimal cap says whether
+the objective can be ascended at all; what it reaches with the cap following the policy's VaR says whether that rule
+has fixed points below the optimum whatever the policy class. A network run at the table's learning rate is the
+control.
+
     python -m benchmarks.diagnoses.betting_exact_pg --update-results     # writes results/betting_exact_pg.md
+    python -m benchmarks.diagnoses.betting_exact_pg --table --update-results     # results/betting_exact_pg_table.md
 """
 
 from __future__ import annotations
@@ -25,6 +34,8 @@ import argparse
 import sys
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -40,7 +51,7 @@ from sb3_cvar.exact.distribution import ReturnDistribution
 from sb3_cvar.exact.model import round_key
 from sb3_cvar.exact.solve import finite_model
 
-__all__ = ["OutcomeTree", "ascend", "capped_objective", "main", "outcome_tree", "ru_cap_step"]
+__all__ = ["OutcomeTree", "TablePolicy", "ascend", "capped_objective", "main", "outcome_tree", "ru_cap_step"]
 
 ENV = "CappedBetting-v0"
 ALPHA = 0.2
@@ -48,6 +59,11 @@ NET_ARCH = {"pi": [256, 256], "vf": [256, 256]}
 #: The runs of ``--update-results``: (win probability, cap rule, entropy bonus β, share of the steps it lasts).
 RUNS = ((0.8, "fixed", 0.0, 0.0), (0.8, "fixed", 0.1, 0.7), (0.8, "track", 0.0, 0.0), (0.8, "track", 0.1, 0.7),
         (0.8, "ru", 0.0, 0.0), (0.8, "ru", 0.1, 0.7), (0.88, "fixed", 0.0, 0.0), (0.88, "track", 0.1, 0.7))  # fmt: skip
+#: The runs of ``--table --update-results``: (win probability, cap rule, the cap it starts from, policy, learning
+#: rate), no entropy bonus. The network run is the table's control at the same learning rate.
+TABLE_RUNS = ((0.8, "fixed", 0.0, "table", 1e-2), (0.8, "track", 0.0, "table", 1e-2), (0.8, "track", 40.0, "table", 1e-2),
+              (0.8, "ru", 0.0, "table", 1e-2), (0.88, "fixed", 0.0, "table", 1e-2), (0.88, "track", 0.0, "table", 1e-2),
+              (0.8, "fixed", 0.0, "network", 1e-2))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -97,14 +113,39 @@ def outcome_tree(**env_kwargs: float) -> OutcomeTree:
     return OutcomeTree(tuple(layers), model.n_actions)
 
 
-def capped_objective(
-    tree: OutcomeTree, policy: nn.Module, cap: float, entropy_weight: float = 0.0
-) -> tuple[th.Tensor, th.Tensor]:
+class TablePolicy(nn.Module):
+    """
+    A tabular softmax policy over the observations of an :class:`OutcomeTree`, with the part of an SB3 policy's
+    interface that :func:`capped_objective` and :func:`sb3_cvar.exact.return_distribution` use (``obs_to_tensor``,
+    ``get_distribution``). Nodes with equal observations share a row; an observation not in the tree is an error.
+
+    :param tree: The game's :class:`OutcomeTree`.
+    """
+
+    def __init__(self, tree: OutcomeTree) -> None:
+        super().__init__()
+        self.rows: dict[bytes, int] = {}
+        for layer in tree.layers:
+            for obs in layer["obs"].numpy().astype(np.float32):
+                self.rows.setdefault(obs.tobytes(), len(self.rows))
+        self.logits = nn.Parameter(th.zeros(len(self.rows), tree.n_actions))
+
+    def obs_to_tensor(self, obs: np.ndarray) -> tuple[th.Tensor, bool]:
+        """:return: The observations as a float32 tensor, and ``True`` (vectorised), as SB3's policies return."""
+        return th.as_tensor(np.asarray(obs, dtype=np.float32)), True
+
+    def get_distribution(self, obs: th.Tensor) -> Any:
+        """:return: An object whose ``distribution`` is the categorical distribution of each observation's row."""
+        index = th.as_tensor([self.rows[row.tobytes()] for row in obs.detach().numpy().astype(np.float32)])
+        return SimpleNamespace(distribution=th.distributions.Categorical(logits=self.logits[index]))
+
+
+def capped_objective(tree: OutcomeTree, policy: Any, cap: float, entropy_weight: float = 0.0) -> tuple[th.Tensor, th.Tensor]:
     """
     ``E[min(R, cap)]`` of an SB3 policy's stochastic policy, exactly, differentiably, and its reach-weighted entropy.
 
     :param tree: The game's :class:`OutcomeTree`.
-    :param policy: An SB3 ``ActorCriticPolicy`` (``get_distribution`` on observations).
+    :param policy: An SB3 ``ActorCriticPolicy`` or a :class:`TablePolicy` (``get_distribution`` on observations).
     :param cap: The cap ``C``.
     :param entropy_weight: If non-zero, also compute ``Σ_s d(s) H(π(·|s))`` (``d`` held constant: no gradient
         through the reach probabilities); otherwise it is 0.
@@ -151,7 +192,7 @@ def ru_cap_step(returns: ReturnDistribution, cap: float, step: float, alpha: flo
 def ascend(
     win_prob: float, cap_rule: str, entropy_weight: float = 0.0, entropy_share: float = 0.0, steps: int = 2000,
     every: int = 250, cap_every: int = 10, learning_rate: float = 1e-3, net_arch: dict | None = None, seed: int = 0,
-    ru_step: float = 1.0,
+    ru_step: float = 1.0, start_cap: float = 0.0, policy: str = "network",
 ) -> pd.DataFrame:  # fmt: skip
     """
     Adam on the exact capped objective, from the betting rows' network and initialisation.
@@ -173,18 +214,25 @@ def ascend(
     :param net_arch: The network (default: the rows').
     :param seed: Seed of the initialisation.
     :param ru_step: The ``"ru"`` rule's step (return units per unit of slope).
-    :return: One row per evaluation: ``win_prob, cap_rule, beta, step, cap, capped_objective, capped_optimum,
-        cvar, cvar_greedy, optimum``.
+    :param start_cap: The cap ``"track"`` and ``"ru"`` start from (the rows' minimum cap, 0, by default).
+    :param policy: ``"network"`` (the rows' network, ``net_arch``, seeded) or ``"table"`` (:class:`TablePolicy`).
+    :return: One row per evaluation: ``win_prob, cap_rule, beta, beta_share, policy, learning_rate, start_cap, step,
+        cap, capped_objective, capped_optimum, cvar, cvar_greedy, optimum``.
     """
     if cap_rule not in ("fixed", "track", "ru"):
         raise ValueError(f"cap_rule must be 'fixed', 'track' or 'ru', got {cap_rule!r}")
-    kwargs = {"win_prob": win_prob}
+    if policy not in ("network", "table"):
+        raise ValueError(f"policy must be 'network' or 'table', got {policy!r}")
+    kwargs: dict[str, Any] = {"win_prob": win_prob}
     optimum = optimal_cvar(ENV, ALPHA, **kwargs)
     tree = outcome_tree(**kwargs)
-    agent = CappedPPO("MlpPolicy", gym.make(ENV, **kwargs), cvar_alpha=ALPHA, seed=seed,
-                      policy_kwargs={"net_arch": net_arch or NET_ARCH, "activation_fn": nn.ReLU})  # fmt: skip
+    if policy == "table":
+        agent: Any = SimpleNamespace(policy=TablePolicy(tree))  # what return_distribution reads of an SB3 model
+    else:
+        agent = CappedPPO("MlpPolicy", gym.make(ENV, **kwargs), cvar_alpha=ALPHA, seed=seed,
+                          policy_kwargs={"net_arch": net_arch or NET_ARCH, "activation_fn": nn.ReLU})  # fmt: skip
     optimiser = th.optim.Adam(agent.policy.parameters(), lr=learning_rate)
-    cap = optimum.var if cap_rule == "fixed" else 0.0
+    cap = optimum.var if cap_rule == "fixed" else start_cap
     capped_optima: dict[float, float] = {}  # cap -> the optimal E[min(R, C)] (one backward induction per cap)
     rows = []
     for step in range(steps + 1):
@@ -199,7 +247,8 @@ def ascend(
         if step % every == 0 or step == steps:
             rows.append({
                 "win_prob": win_prob, "cap_rule": cap_rule, "beta": entropy_weight, "beta_share": entropy_share,
-                "step": step, "cap": cap, "capped_objective": float(value.detach()),
+                "policy": policy, "learning_rate": learning_rate, "start_cap": start_cap, "step": step,
+                "cap": cap, "capped_objective": float(value.detach()),
                 "capped_optimum": capped_optima.setdefault(cap, capped_optimum(ENV, cap, **kwargs).capped_value),
                 "cvar": return_distribution(ENV, agent, **kwargs).cvar(ALPHA),
                 "cvar_greedy": return_distribution(ENV, agent, deterministic=True, **kwargs).cvar(ALPHA),
@@ -237,6 +286,30 @@ def markdown(table: pd.DataFrame) -> list[str]:
     return lines
 
 
+def table_markdown(table: pd.DataFrame) -> list[str]:
+    """:return: ``results/betting_exact_pg_table.md``: what was run, then each run's evaluations."""
+    lines = ["# Betting game: the exact ascent with a tabular policy", "",
+             "Generated by `python -m benchmarks.diagnoses.betting_exact_pg --table --update-results`. As "
+             "`betting_exact_pg.md` (the exact E[min(R, C)], Adam, no",
+             "sampling, no entropy bonus), with a table of logits per observation (all 0 at the start: uniform) in "
+             "place of the rows' network,",
+             "except the last run (the network at the table's learning rate). Cap rules as there: fixed at the optimal "
+             "VaR_0.2, *track* (the exact",
+             "VaR_0.2 of the policy every 10 steps, from the start cap, floored at 0; the rows' η = 1), *ru* "
+             "(Rockafellar-Uryasev steps from the start cap).", "",
+             "| p | policy (Adam lr) | cap (from) | Adam steps | cap value | E[min(R, C)] / optimum at C | "
+             "CVaR stochastic | CVaR greedy | optimum |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for row in table.itertuples():
+        start = "" if row.cap_rule == "fixed" else f" ({row.start_cap:g})"
+        lines.append(
+            f"| {row.win_prob:g} | {row.policy} ({row.learning_rate:g}) | {row.cap_rule}{start} | {row.step} | "
+            f"{row.cap:.2f} | {row.capped_objective:.3f} / {row.capped_optimum:.3f} | {row.cvar:.2f} | "
+            f"{row.cvar_greedy:.2f} | {row.optimum:.2f} |"
+        )
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """
     Command-line entry point.
@@ -246,16 +319,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=2000, help="Adam steps per run")
-    parser.add_argument("--update-results", action="store_true", help="write benchmarks/results/betting_exact_pg.md")
+    parser.add_argument("--table", action="store_true", help="the tabular runs (TABLE_RUNS) instead of RUNS")
+    parser.add_argument(
+        "--update-results",
+        action="store_true",
+        help="write benchmarks/results/betting_exact_pg.md (betting_exact_pg_table.md with --table)",
+    )
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    every = max(1, args.steps // 6)
     tables = []
-    for win_prob, cap_rule, beta, share in RUNS:
-        tables.append(ascend(win_prob, cap_rule, beta, share, steps=args.steps, every=max(1, args.steps // 6)))
-        print("\n".join(markdown(tables[-1])[-len(tables[-1]) :]), flush=True)
-    text = "\n".join(markdown(pd.concat(tables, ignore_index=True))) + "\n"
+    if args.table:
+        render, name = table_markdown, "betting_exact_pg_table.md"
+        for win_prob, cap_rule, start, policy, lr in TABLE_RUNS:
+            tables.append(ascend(win_prob, cap_rule, steps=args.steps, every=every, learning_rate=lr, start_cap=start,
+                                 policy=policy))  # fmt: skip
+            print("\n".join(render(tables[-1])[-len(tables[-1]) :]), flush=True)
+    else:
+        render, name = markdown, "betting_exact_pg.md"
+        for win_prob, cap_rule, beta, share in RUNS:
+            tables.append(ascend(win_prob, cap_rule, beta, share, steps=args.steps, every=every))
+            print("\n".join(render(tables[-1])[-len(tables[-1]) :]), flush=True)
+    text = "\n".join(render(pd.concat(tables, ignore_index=True))) + "\n"
     if args.update_results:
-        (RESULTS_DIR / "betting_exact_pg.md").write_text(text)
+        (RESULTS_DIR / name).write_text(text)
     print(text)
     return 0
 

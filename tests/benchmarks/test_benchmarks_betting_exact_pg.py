@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ import torch as th
 
 from benchmarks.diagnoses import betting_exact_pg
 from sb3_cvar import CappedPPO
-from sb3_cvar.exact import return_distribution
+from sb3_cvar.exact import capped_optimum, return_distribution
 from sb3_cvar.exact.distribution import ReturnDistribution
 
 ENV = "CappedBetting-v0"
@@ -68,3 +70,40 @@ def test_the_ru_cap_step_climbs_the_rockafellar_uryasev_slope() -> None:
         return cap - float(np.dot(np.maximum(cap - returns.values, 0.0), returns.probs)) / 0.2
 
     assert ru(8.0) > ru(7.9) and ru(8.1) < ru(8.0) and ru(24.0) < ru(23.9)
+
+
+def test_the_table_policy_is_uniform_and_ascends_to_the_capped_optimum_on_a_small_game() -> None:
+    # The table starts uniform: its E[min(R, C)] and CVaR are the uniform policy's, computed independently by
+    # enumerating a function policy; ascend runs it through the same evaluations as the network.
+    kwargs = {"win_prob": 0.8, "n_rounds": 3}
+    tree = betting_exact_pg.outcome_tree(**kwargs)
+    table = betting_exact_pg.TablePolicy(tree)
+    assert len(table.rows) == sum(len(layer["obs"]) for layer in tree.layers)  # every node has its own observation
+    uniform = return_distribution(ENV, lambda obs: np.full(9, 1 / 9), **kwargs).capped_mean(4.0)
+    assert float(betting_exact_pg.capped_objective(tree, table, 4.0)[0]) == pytest.approx(uniform, rel=1e-5)
+    run = betting_exact_pg.ascend(0.8, "track", steps=2, every=2, start_cap=5.0, policy="table")
+    assert run["policy"].tolist() == ["table", "table"] and run["cap"].iloc[0] == 5.0
+    assert run["cvar"].iloc[0] == pytest.approx(
+        return_distribution(ENV, lambda obs: np.full(9, 1 / 9), win_prob=0.8).cvar(0.2)
+    )
+    with pytest.raises(ValueError, match="policy must be 'network' or 'table'"):
+        betting_exact_pg.ascend(0.8, "fixed", policy="tabular")
+
+
+def test_the_table_reaches_the_capped_optimum() -> None:
+    # Three rounds, a fixed cap: Adam on the table's exact E[min(R, C)] reaches that cap's optimum (sb3_cvar.exact's
+    # backward induction, an independent computation).
+    kwargs = {"win_prob": 0.8, "n_rounds": 3}
+    tree = betting_exact_pg.outcome_tree(**kwargs)
+    table = betting_exact_pg.TablePolicy(tree)
+    optimiser = th.optim.Adam(table.parameters(), lr=0.1)
+    for _ in range(300):
+        value, _ = betting_exact_pg.capped_objective(tree, table, 4.0)
+        optimiser.zero_grad()
+        (-value).backward()
+        optimiser.step()
+    best = capped_optimum(ENV, 4.0, **kwargs).capped_value
+    assert float(value) == pytest.approx(best, abs=0.02)
+    # The same E[min(R, C)] read through sb3_cvar.exact's enumeration of the table's policy (SB3's model interface).
+    enumerated = return_distribution(ENV, SimpleNamespace(policy=table), **kwargs).capped_mean(4.0)
+    assert enumerated == pytest.approx(float(value), abs=1e-4)
