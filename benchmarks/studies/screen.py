@@ -186,6 +186,14 @@ ARMS: dict[str, Arm] = by_name(*(
     *(Arm(f"ic_16_{guard}_masked", "the masked row with the cap starting at 16, above every return, as the unmasked row",
           ("initial_cap:16.0",), row=row) for guard, row in (("reference", "maze_reference_guard_masked"),
                                                              ("paper", "maze_paper_guard_masked"))),
+    # The twenty-seventh session's, for the next: the unmasked row with the cap from 16 had 10/10 on the reference
+    # guard's block 2000 and 8/10 on the paper guard's, whose two misses were late falls (batch CVaR -99 and -94 near
+    # 880k steps after 400k-600k steps at -5 to -8); every row of this maze has late dips. Adam's eps 1e-5 (SB3's PPO
+    # default, lost when a row sets optimizer_kwargs) removed the discrete maze's late losses. The rule: the shared row
+    # takes it (blocks 3000 for both guards) if seeds 10-19 of both guards give at least 19 of 20 guard-avoiding runs
+    # and a mean of at least -8 on each guard; it stops once either is out of reach.
+    *(Arm(f"eps_ic_16_{guard}", "the row (cap from 16) with Adam eps 1e-5: against its late falls", (_adam("1e-5"),),
+          row=row) for guard, row in (("reference", "maze_reference_guard"), ("paper", "maze_paper_guard"))),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
