@@ -63,6 +63,10 @@ CappedGuardedMaze-v0:
   # The minimum cap the paper used against its baselines: conservative.
   # Its other two: -3.7 (VaR of the optimal guard-avoiding route) and -54 (CVaR of the expected-value policy).
   min_cap: -151.0
+  # The cap starts at 16, above every return, and comes down by cap_eta from the first update (the paper's starts
+  # at the minimum cap): started low, the cap can settle where more than alpha of the episodes time out at the same
+  # return, and the CVaR stays flat there (benchmarks/RESULTS.md).
+  initial_cap: 16.0
   # Training as in the paper's reference-code PPO: rewards / 256, advantages standardised over the rollout and
   # recomputed every epoch, smooth-L1 value loss with weight 1, PyTorch's default init (ortho_init=False).
   training_options:
