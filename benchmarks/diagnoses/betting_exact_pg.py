@@ -261,6 +261,14 @@ def ascend(
     return pd.DataFrame(rows)
 
 
+def _evaluation_cells(row: Any) -> str:
+    """:return: The cells both tables end with, from one evaluation (an ``itertuples`` row of :func:`ascend`)."""
+    return (
+        f"{row.step} | {row.cap:.2f} | {row.capped_objective:.3f} / {row.capped_optimum:.3f} | {row.cvar:.2f} | "
+        f"{row.cvar_greedy:.2f} | {row.optimum:.2f} |"
+    )
+
+
 def markdown(table: pd.DataFrame) -> list[str]:
     """:return: ``results/betting_exact_pg.md``: what was run, then each run's evaluations."""
     lines = ["# Betting game: Return Capping's objective ascended with the exact gradient", "",
@@ -278,11 +286,7 @@ def markdown(table: pd.DataFrame) -> list[str]:
              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for row in table.itertuples():
         beta = f"{row.beta:g} ({row.beta_share:.0%})" if row.beta else "0"
-        lines.append(
-            f"| {row.win_prob:g} | {row.cap_rule} | {beta} | {row.step} | {row.cap:.2f} | "
-            f"{row.capped_objective:.3f} / {row.capped_optimum:.3f} | {row.cvar:.2f} | {row.cvar_greedy:.2f} | "
-            f"{row.optimum:.2f} |"
-        )
+        lines.append(f"| {row.win_prob:g} | {row.cap_rule} | {beta} | {_evaluation_cells(row)}")
     return lines
 
 
@@ -303,9 +307,7 @@ def table_markdown(table: pd.DataFrame) -> list[str]:
     for row in table.itertuples():
         start = "" if row.cap_rule == "fixed" else f" ({row.start_cap:g})"
         lines.append(
-            f"| {row.win_prob:g} | {row.policy} ({row.learning_rate:g}) | {row.cap_rule}{start} | {row.step} | "
-            f"{row.cap:.2f} | {row.capped_objective:.3f} / {row.capped_optimum:.3f} | {row.cvar:.2f} | "
-            f"{row.cvar_greedy:.2f} | {row.optimum:.2f} |"
+            f"| {row.win_prob:g} | {row.policy} ({row.learning_rate:g}) | {row.cap_rule}{start} | {_evaluation_cells(row)}"
         )
     return lines
 
@@ -327,19 +329,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     th.set_num_threads(1)
-    every = max(1, args.steps // 6)
-    tables = []
+    runs: list[dict[str, Any]]
     if args.table:
         render, name = table_markdown, "betting_exact_pg_table.md"
-        for win_prob, cap_rule, start, policy, lr in TABLE_RUNS:
-            tables.append(ascend(win_prob, cap_rule, steps=args.steps, every=every, learning_rate=lr, start_cap=start,
-                                 policy=policy))  # fmt: skip
-            print("\n".join(render(tables[-1])[-len(tables[-1]) :]), flush=True)
+        runs = [{"win_prob": win_prob, "cap_rule": cap_rule, "start_cap": start, "policy": policy, "learning_rate": lr}
+                for win_prob, cap_rule, start, policy, lr in TABLE_RUNS]  # fmt: skip
     else:
         render, name = markdown, "betting_exact_pg.md"
-        for win_prob, cap_rule, beta, share in RUNS:
-            tables.append(ascend(win_prob, cap_rule, beta, share, steps=args.steps, every=every))
-            print("\n".join(render(tables[-1])[-len(tables[-1]) :]), flush=True)
+        runs = [{"win_prob": win_prob, "cap_rule": cap_rule, "entropy_weight": beta, "entropy_share": share}
+                for win_prob, cap_rule, beta, share in RUNS]  # fmt: skip
+    tables = []
+    for run in runs:
+        tables.append(ascend(**run, steps=args.steps, every=max(1, args.steps // 6)))
+        print("\n".join(render(tables[-1])[-len(tables[-1]) :]), flush=True)
     text = "\n".join(render(pd.concat(tables, ignore_index=True))) + "\n"
     if args.update_results:
         (RESULTS_DIR / name).write_text(text)

@@ -72,7 +72,7 @@ def test_the_ru_cap_step_climbs_the_rockafellar_uryasev_slope() -> None:
     assert ru(8.0) > ru(7.9) and ru(8.1) < ru(8.0) and ru(24.0) < ru(23.9)
 
 
-def test_the_table_policy_is_uniform_and_ascends_to_the_capped_optimum_on_a_small_game() -> None:
+def test_the_table_policy_starts_uniform_and_runs_through_ascend() -> None:
     # The table starts uniform: its E[min(R, C)] and CVaR are the uniform policy's, computed independently by
     # enumerating a function policy; ascend runs it through the same evaluations as the network.
     kwargs = {"win_prob": 0.8, "n_rounds": 3}
