@@ -28,6 +28,7 @@ from benchmarks.analysis.logs import sb3_log_rows
 from benchmarks.analysis.summary import merge_rows, read_committed
 from benchmarks.evaluation.rows import ROWS
 from benchmarks.paths import BLOCKS_DIR, RESULTS_DIR, SCREEN_DIR
+from benchmarks.runner.execute import DONE_MARKER
 
 __all__ = ["FALLEN_AT", "HELD_AT", "SPIKE_KL", "analyse_run", "markdown", "runs_on_disk"]
 
@@ -81,7 +82,8 @@ def analyse_run(log: Path) -> dict[str, float | int | bool]:
 
 def runs_on_disk(blocks_dir: Path | None = None, screen_dir: Path | None = None) -> list[tuple[str, int, Path]]:
     """
-    The finished or running maze runs of Return Capping on this machine, as ``(source, seed, train.log)``.
+    The finished maze runs of Return Capping on this machine (with their ``done.json``), as ``(source, seed,
+    train.log)``.
 
     :param blocks_dir: Root of the blocks' runs (default ``benchmarks/blocks``): a row's runs are in its runs' folder,
         and a block's source is ``row@block`` (a block's seeds start at its number, a multiple of 1000).
@@ -95,10 +97,12 @@ def runs_on_disk(blocks_dir: Path | None = None, screen_dir: Path | None = None)
         if row.env == ENV and row.algo in _ALGOS:
             for log in sorted(row.run(0).directory(blocks_root).parent.glob("seed_*/train.log")):
                 seed = int(log.parent.name.removeprefix("seed_"))
-                found.append((f"{row.name}@{seed // 1000 * 1000}", seed, log))
+                if (log.parent / DONE_MARKER).is_file():
+                    found.append((f"{row.name}@{seed // 1000 * 1000}", seed, log))
     for algo in _ALGOS:  # a warm-started arm's first stage is another algorithm's
         for log in sorted(screen_root.glob(f"*/{ENV}/{algo}/*/seed_*/train.log")):
-            found.append((f"arm:{log.parts[-6]}", int(log.parent.name.removeprefix("seed_")), log))
+            if (log.parent / DONE_MARKER).is_file():
+                found.append((f"arm:{log.parts[-6]}", int(log.parent.name.removeprefix("seed_")), log))
     return found
 
 

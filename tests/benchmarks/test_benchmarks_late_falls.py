@@ -10,6 +10,7 @@ import pytest
 
 from benchmarks.diagnoses import late_falls
 from benchmarks.evaluation.rows import ROWS
+from benchmarks.runner.execute import DONE_MARKER
 from tests.benchmarks.test_benchmarks_metrics import _write_sb3_tables
 
 
@@ -55,16 +56,18 @@ def test_no_fall_without_a_held_route_first(tmp_path: Path) -> None:
     assert result["spikes"] == 1
 
 
-def test_runs_on_disk_finds_blocks_and_screen_arms(tmp_path: Path) -> None:
-    # A run of maze_paper_guard's block 2000 and one of a screen arm on that row (and a CVaR-PPO first stage, left out).
-    block_log = _log(ROWS["maze_paper_guard"].run(2000).directory(tmp_path / "blocks") / "train.log", [-5.0], [None])
-    screen = tmp_path / "screen"
-    arm_log = _log(ROWS["maze_paper_guard"].run(3).directory(screen / "ic_16_paper") / "train.log", [-5.0], [None])
-    _log(ROWS["maze_paper_guard_cvar_ppo"].run(3).directory(screen / "ic_16_paper") / "train.log", [-5.0], [None])
-    found = late_falls.runs_on_disk(tmp_path / "blocks", screen)
-    assert ("maze_paper_guard@2000", 2000, block_log) in found
-    assert ("arm:ic_16_paper", 3, arm_log) in found
-    assert len(found) == 2
+def test_runs_on_disk_finds_finished_blocks_and_screen_arms(tmp_path: Path) -> None:
+    # A finished run of maze_paper_guard's block 2000 and one of a screen arm on that row; left out: an unfinished run
+    # (no done.json) and a warm-started arm's first stage (CVaR-PPO).
+    blocks, screen = tmp_path / "blocks", tmp_path / "screen"
+    row, first_stage = ROWS["maze_paper_guard"], ROWS["maze_paper_guard_cvar_ppo"]
+    logs = [_log(run.directory(root) / "train.log", [-5.0], [None])
+            for run, root in ((row.run(2000), blocks), (row.run(2001), blocks), (row.run(3), screen / "ic_16_paper"),
+                              (first_stage.run(3), screen / "ic_16_paper"))]  # fmt: skip
+    for log in logs[0], logs[2], logs[3]:
+        (log.parent / DONE_MARKER).write_text("{}")
+    assert late_falls.runs_on_disk(blocks, screen) == [("maze_paper_guard@2000", 2000, logs[0]),
+                                                        ("arm:ic_16_paper", 3, logs[2])]  # fmt: skip
 
 
 def test_markdown_counts_per_source() -> None:
