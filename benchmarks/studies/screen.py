@@ -194,6 +194,15 @@ ARMS: dict[str, Arm] = by_name(*(
     # and a mean of at least -8 on each guard; it stops once either is out of reach.
     *(Arm(f"eps_ic_16_{guard}", "the row (cap from 16) with Adam eps 1e-5: against its late falls", (_adam("1e-5"),),
           row=row) for guard, row in (("reference", "maze_reference_guard"), ("paper", "maze_paper_guard"))),
+    # The twenty-eighth session's: the vehicle's one miss on its block 1000 (seed 1004) sat at -238 from the first
+    # update to the last: more than alpha of its episodes time out, the cap follows their VaR and the CVaR is flat,
+    # the maze's plateau, which the cap from above every return removed there. Its other runs leave the timeouts after
+    # 8-16 updates; the cap from 80 (the goal reward, above every return) coming down by 0.2 stays above the timeouts'
+    # returns for about 12 updates (the row's eta 0.6 up). The rule: the row takes it if seeds 10-19 all reach >= 26.0
+    # (its block's threshold) and none sits at the timeouts; it stops at the first miss.
+    Arm("ic_80_vehicle", "the cap starting at 80, above every return, coming down by 0.2 (the row's: from the minimum "
+        "cap -256, eta 0.6 both ways): the policy reaches the goal before the cap is at the timeouts' returns",
+        ("initial_cap:80.0", "cap_eta_down:0.2"), row="vehicle_masked"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
