@@ -192,6 +192,11 @@ ARMS: dict[str, Arm] = by_name(*(
     # default, lost when a row sets optimizer_kwargs) removed the discrete maze's late losses. The rule: the shared row
     # takes it (blocks 3000 for both guards) if seeds 10-19 of both guards give at least 19 of 20 guard-avoiding runs
     # and a mean of at least -8 on each guard; it stops once either is out of reach.
+    # The twenty-eighth session's result (study_findings.md): seeds 10-19, 20/20 guard-avoiding, means -6.75 (paper
+    # guard) and -8.02 (reference guard): the rule misses by 0.02 and the row stays as frozen. Then, written before
+    # their runs, a control on the same seeds: the row as frozen (the ic_16_* arms, which are that row now) on seeds
+    # 10-19. The shared row takes eps 1e-5 if, on those seeds, eps_ic_16_* has at least as many guard-avoiding runs
+    # as ic_16_* and a higher mean on each guard (then blocks 3000 for both guards).
     *(Arm(f"eps_ic_16_{guard}", "the row (cap from 16) with Adam eps 1e-5: against its late falls", (_adam("1e-5"),),
           row=row) for guard, row in (("reference", "maze_reference_guard"), ("paper", "maze_paper_guard"))),
     # The twenty-eighth session's: the vehicle's one miss on its block 1000 (seed 1004) sat at -238 from the first
