@@ -75,7 +75,9 @@ CappedGuardedMaze-v0:
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True))"
+  # Adam's eps 1e-5, SB3's PPO default (a row that sets optimizer_kwargs gets PyTorch's 1e-8 unless it says so):
+  # against the late falls after one oversized update of a near-deterministic policy (benchmarks/RESULTS.md).
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.ReLU, ortho_init=False, optimizer_kwargs=dict(fused=True, eps=1e-5))"
   cvar_alpha: 0.05
   cap_eta: 0.2
   # The minimum cap the paper used against its baselines: conservative.

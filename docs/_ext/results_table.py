@@ -35,6 +35,7 @@ _MAZE_TODAY = "masked (the paper's code does not mask this maze); otherwise as `
 _MAZE_UNMASKED = ("unmasked, as the paper's code; the reference code's PPO update (`training_options`, without the std "
                   "floor) and PyTorch's default initialisation")
 _MAZE_MASKED_IC = "masked (the paper's code does not mask this maze); otherwise as `maze_paper_guard`'s block 2000"
+_CAP_16 = "the cap starting at 16, above every return (at C^M)"
 _REFERENCE_GUARD = "the reference code's guard (`guard_prob=0.05`, `fixed_guard_cost=64`, `penalty_steps=32`)"
 
 #: The README's short table: the shipped rows with a target, in this order, with how each differs from the paper
@@ -46,9 +47,11 @@ HEADLINE_ROWS: dict[str, str | dict[int, str]] = {
     "discrete_maze_masked": f"masked, as the paper's code; {_REFERENCE_UPDATE}; Adam ε 1e-5",
     "discrete_maze": "unmasked; otherwise as `discrete_maze_masked`",
     "discrete_maze_from_cvar_ppo": "not in the paper: CVaR-PPO for 50k steps, then `discrete_maze` for 50k",
-    "maze_paper_guard": {1000: _MAZE_UNMASKED, 2000: f"{_MAZE_UNMASKED}; the cap starting at 16, above every return (at C^M)"},
+    "maze_paper_guard": {1000: _MAZE_UNMASKED, 2000: f"{_MAZE_UNMASKED}; {_CAP_16}",
+                         3000: f"{_MAZE_UNMASKED}; {_CAP_16}; Adam ε 1e-5"},
     "maze_reference_guard": {1000: f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard`'s block 1000",
-                             2000: f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard`'s block 2000"},
+                             2000: f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard`'s block 2000",
+                             3000: f"{_REFERENCE_GUARD}; otherwise as `maze_paper_guard`'s block 3000"},
     "maze_paper_guard_masked": {1000: _MAZE, 2000: _MAZE_TODAY, 3000: _MAZE_MASKED_IC},
     "maze_paper_guard_masked_from_cvar_ppo": "not in the paper: masked CVaR-PPO for 400k steps, then the masked row "
     "of `maze_paper_guard_masked`'s block 1000 for 600k",
