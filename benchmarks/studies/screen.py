@@ -196,7 +196,9 @@ ARMS: dict[str, Arm] = by_name(*(
     # guard) and -8.02 (reference guard): the rule misses by 0.02 and the row stays as frozen. Then, written before
     # their runs, a control on the same seeds: the row as frozen (the ic_16_* arms, which are that row now) on seeds
     # 10-19. The shared row takes eps 1e-5 if, on those seeds, eps_ic_16_* has at least as many guard-avoiding runs
-    # as ic_16_* and a higher mean on each guard (then blocks 3000 for both guards).
+    # as ic_16_* and a higher mean on each guard (then blocks 3000 for both guards). The control ran seeds 10-17 with
+    # the row before eps (18-19 started after the row took eps, were removed; the rule was decided without them, see
+    # study_findings.md): eps 1e-5 is in the row, so ic_16_* is now that row with eps.
     *(Arm(f"eps_ic_16_{guard}", "the row (cap from 16) with Adam eps 1e-5: against its late falls", (_adam("1e-5"),),
           row=row) for guard, row in (("reference", "maze_reference_guard"), ("paper", "maze_paper_guard"))),
     # The twenty-eighth session's: the vehicle's one miss on its block 1000 (seed 1004) sat at -238 from the first
