@@ -24,11 +24,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmarks.analysis.logs import sb3_log_rows
+from benchmarks.analysis.logs import discover, sb3_log_rows
 from benchmarks.analysis.summary import merge_rows, read_committed
 from benchmarks.evaluation.rows import ROWS
 from benchmarks.paths import BLOCKS_DIR, RESULTS_DIR, SCREEN_DIR
-from benchmarks.runner.execute import DONE_MARKER
 
 __all__ = ["FALLEN_AT", "HELD_AT", "SPIKE_KL", "analyse_run", "markdown", "runs_on_disk"]
 
@@ -54,8 +53,7 @@ def analyse_run(log: Path) -> dict[str, float | int | bool]:
     :return: ``updates``, ``last10_batch_cvar``, ``median_kl``, ``max_kl``, ``max_kl_step``, ``spikes`` (updates above
         :data:`SPIKE_KL`), ``fell`` (a late fall happened), and for the first fall ``fall_step`` (env steps of the
         fallen batch), ``held_cvar`` (the median it fell from), ``fallen_cvar``, ``fall_kl`` (the larger of the two
-        updates before it) and
-        ``fall_after_spike``; the fall's values are NaN for a run without one.
+        updates before it) and ``fall_after_spike``; the fall's values are NaN for a run without one.
     """
     tables = sb3_log_rows(log)
     cvar = np.array([table.get("rollout/cvar", np.nan) for table in tables])
@@ -92,17 +90,18 @@ def runs_on_disk(blocks_dir: Path | None = None, screen_dir: Path | None = None)
     """
     blocks_root = BLOCKS_DIR if blocks_dir is None else blocks_dir
     screen_root = SCREEN_DIR if screen_dir is None else screen_dir
-    found: list[tuple[str, int, Path]] = []
-    for row in ROWS.values():
-        if row.env == ENV and row.algo in _ALGOS:
-            for log in sorted(row.run(0).directory(blocks_root).parent.glob("seed_*/train.log")):
-                seed = int(log.parent.name.removeprefix("seed_"))
-                if (log.parent / DONE_MARKER).is_file():
-                    found.append((f"{row.name}@{seed // 1000 * 1000}", seed, log))
-    for algo in _ALGOS:  # a warm-started arm's first stage is another algorithm's
-        for log in sorted(screen_root.glob(f"*/{ENV}/{algo}/*/seed_*/train.log")):
-            if (log.parent / DONE_MARKER).is_file():
-                found.append((f"arm:{log.parts[-6]}", int(log.parent.name.removeprefix("seed_")), log))
+    rows = {(row.algo, row.run(0).variant): row.name for row in ROWS.values() if row.env == ENV and row.algo in _ALGOS}
+    found = [
+        (f"{rows[run.algo, run.variant]}@{run.seed // 1000 * 1000}", run.seed, run.root / "train.log")
+        for run in discover(blocks_root)
+        if (run.algo, run.variant) in rows and run.env == ENV and run.done is not None
+    ]
+    for arm in sorted(path for path in screen_root.glob("*") if path.is_dir()):
+        found += [
+            (f"arm:{arm.name}", run.seed, run.root / "train.log")
+            for run in discover(arm)
+            if run.env == ENV and run.algo in _ALGOS and run.done is not None
+        ]  # a warm start's first stage is another algo
     return found
 
 
