@@ -210,6 +210,14 @@ ARMS: dict[str, Arm] = by_name(*(
     Arm("ic_80_vehicle", "the cap starting at 80, above every return, coming down by 0.2 (the row's: from the minimum "
         "cap -256, eta 0.6 both ways): the policy reaches the goal before the cap is at the timeouts' returns",
         ("initial_cap:80.0", "cap_eta_down:0.2"), row="vehicle_masked"),
+    # The twenty-ninth session's: the masked row (cap from 16) met the count on its block 3000 (9/10) and missed the
+    # mean (-11.66 against -8); the unmasked row took Adam eps 1e-5 (SB3's PPO default) on seeds 10-19 (20/20, -6.75
+    # and -8.02, against -8.64 and -10.33 without it). The masked row has not been screened with it. The rule, written
+    # before its runs: the masked row takes eps 1e-5 (then block 4000 for both masked guards, which share the row) if
+    # the paper guard's seeds 10-19 give at least 9 of 10 guard-avoiding runs and a mean of at least -8 (the block's
+    # target); it stops once either is out of reach (no return on this maze is above -4).
+    Arm("eps_ic_16_paper_masked", "the masked row (cap from 16) with Adam eps 1e-5, as the unmasked row took it",
+        (_adam("1e-5"),), row="maze_paper_guard_masked"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
