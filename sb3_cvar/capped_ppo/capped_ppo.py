@@ -11,14 +11,17 @@ from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
+from sb3_contrib.common.maskable.buffers import MaskableDictRolloutBuffer, MaskableRolloutBuffer
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_cvar.common.arguments import AlgorithmArguments
+from sb3_cvar.common.buffers import SelectedDictRolloutBuffer, SelectedRolloutBuffer, check_buffer_class, default_buffer_class
 from sb3_cvar.common.capping import (
     CapStep,
     adjusted_rewards,
@@ -33,12 +36,18 @@ from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, RewardA
 from sb3_cvar.common.min_cap import estimate_min_cap
 from sb3_cvar.common.risk import check_alpha, var
 from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
-from sb3_cvar.common.validation import check_raw_rewards, read_model_data
+from sb3_cvar.common.validation import check_integer, check_raw_rewards, read_model_data
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT, check_episode_step_limit
+from sb3_cvar.cvar_ppo.cvar_ppo import selection_is_trainable, worst_episode_mask
 
 __all__ = ["CapArguments", "CappedPPO", "ReturnCappingMixin"]
 
 SelfCappedPPO = TypeVar("SelfCappedPPO", bound="ReturnCappingMixin")
+
+#: When the rollout buffer must be a selection buffer, for the error that refuses another.
+_PHASE_NEEDS_SELECTION = " when cvar_ppo_steps > 0 (the CVaR-PPO phase trains on the worst-α episodes' transitions only)"
+#: The buffers SB3 and sb3-contrib pick when none is given (``None`` for files saved before SB3 kept the class).
+_PLAIN_BUFFERS = (None, RolloutBuffer, DictRolloutBuffer, MaskableRolloutBuffer, MaskableDictRolloutBuffer)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +60,8 @@ class CapArguments(AlgorithmArguments):
     and types: a test checks it) and sets each as an attribute of the model; ``load()`` validates the ones it is
     given, with the saved ones, through the same class. Their meanings and ranges are documented in
     :class:`CappedPPO`. Building one validates the values: a ``ValueError`` names the argument and its accepted
-    range; numbers come out as floats (``min_cap_episodes`` an int, ``initial_cap`` ``min_cap`` when ``None``).
+    range; numbers come out as floats (``min_cap_episodes`` and ``cvar_ppo_steps`` ints, ``initial_cap`` ``min_cap``
+    when ``None``).
     """
 
     cvar_alpha: float = 0.2
@@ -63,6 +73,7 @@ class CapArguments(AlgorithmArguments):
     min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT
     uncapped_weight: float = 0.0
     cap_eta_down: CapStep | None = None
+    cvar_ppo_steps: int = 0
 
     def __post_init__(self) -> None:
         set_field = object.__setattr__  # a frozen dataclass: the checked values replace the given ones once, here
@@ -77,25 +88,32 @@ class CapArguments(AlgorithmArguments):
         set_field(self, "min_cap_episodes", int(self.min_cap_episodes))
         limit = check_episode_step_limit(self.min_cap_episode_step_limit, "min_cap_episode_step_limit")
         set_field(self, "min_cap_episode_step_limit", limit)
+        set_field(self, "cvar_ppo_steps", check_integer(self.cvar_ppo_steps, "cvar_ppo_steps", 0))
 
 
 class ReturnCappingMixin(EpisodeReturnMixin):
     """
     Return Capping on top of any SB3 PPO-style on-policy algorithm (put it first in the bases): the constructor
-    arguments, the per-step reward adjustment, the cap update, estimated minimum caps and warm-start loading.
+    arguments, the per-step reward adjustment, the cap update, estimated minimum caps, warm-start loading and the
+    optional first CVaR-PPO phase.
     See :class:`CappedPPO` for the method and the arguments.
     """
 
     #: The kinds of saved model ``load`` takes (their ``Maskable`` versions for a masked algorithm): a resume, then
     #: warm starts.
     _load_families: tuple[str, ...] = ("CappedPPO", "PPO", "CVaRPPO")
+    #: The selection buffers of the CVaR-PPO phase (``cvar_ppo_steps > 0``): (flat observations, ``Dict`` observations).
+    selection_buffer_classes: tuple[type, type] = (SelectedRolloutBuffer, SelectedDictRolloutBuffer)
     # Provided by the SB3 algorithm this is mixed into.
     _vec_normalize_env: VecNormalize | None
     _last_episode_starts: np.ndarray | None
     verbose: int
     num_timesteps: int
     _total_timesteps: int
-    _setup_model: Callable[[], None]
+    n_steps: int
+    normalize_advantage: bool
+    observation_space: spaces.Space
+    rollout_buffer_class: type[RolloutBuffer] | None
     # Set from CapArguments (its fields are the attributes; typed here for mypy).
     cvar_alpha: float
     cap_eta: CapStep
@@ -107,6 +125,7 @@ class ReturnCappingMixin(EpisodeReturnMixin):
     min_cap_episode_step_limit: int | None
     uncapped_weight: float
     cap_eta_down: CapStep | None
+    cvar_ppo_steps: int
 
     def __init__(
         self,
@@ -116,9 +135,13 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         **kwargs: Any,
     ) -> None:
         arguments = CapArguments(**CapArguments.pop_from(kwargs))
+        if arguments.cvar_ppo_steps > 0:
+            check_buffer_class(kwargs.get("rollout_buffer_class"), self.selection_buffer_classes, _PHASE_NEEDS_SELECTION)
         super().__init__(policy, env, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
         check_raw_rewards(self.env, type(self).__name__)
         self.__dict__.update(arguments.values())
+        #: Whether the rollout being collected (after it: the last one) is in the CVaR-PPO phase (``cvar_ppo_steps``).
+        self.cvar_ppo_phase = False
         #: The current cap ``C`` (raw return units); saved with the model, so ``learn()`` resumes with it.
         self.cap = arguments.initial_cap if arguments.initial_cap is not None else float("nan")
         #: ``VaR̂_α`` of the last rollout that finished an episode (``nan`` before any).
@@ -126,6 +149,12 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         self._init_episode_returns()
         if _init_setup_model:
             self._setup_model()
+
+    def _setup_model(self) -> None:
+        if self.cvar_ppo_steps > 0 and self.rollout_buffer_class is None:
+            # The phase selects the worst-α episodes' transitions; after it, the buffer's reset selects every one.
+            self.rollout_buffer_class = default_buffer_class(self.selection_buffer_classes, self.observation_space)
+        super()._setup_model()  # type: ignore[misc]
 
     def _excluded_save_params(self) -> list[str]:
         # The policy is only needed to estimate min_cap (after which min_cap is a number); it may be a whole model.
@@ -180,7 +209,9 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         CVaRPPO ``.zip`` (MaskablePPO or MaskableCVaRPPO for MaskableCappedPPO; the paper's "Return Capping
         (offset)") keeps its policy and value function, and the cap starts at ``initial_cap`` (default
         ``min_cap``). Any other file is a ``ValueError`` that says what it holds and which class loads it. Risk
-        arguments given here are validated as in the constructor.
+        arguments given here are validated as in the constructor. A file saved before ``cvar_ppo_steps`` existed
+        loads with 0; with ``cvar_ppo_steps > 0`` the model gets the selection buffer the phase needs (in place of a
+        saved plain ``RolloutBuffer``; any other non-selection ``rollout_buffer_class`` is a ``ValueError``).
 
         :param path: Path to the ``.zip`` file.
         :param env: The env to continue training on.
@@ -192,7 +223,8 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             arguments; those not given keep their saved values, or their defaults for a warm start),
             ``training_options`` and any PPO attribute.
         :return: The model.
-        :raises ValueError: For a risk argument outside its accepted range, or a file this class does not load.
+        :raises ValueError: For a risk argument outside its accepted range, a file this class does not load, or a
+            ``rollout_buffer_class`` (given or saved) that is not a selection buffer with ``cvar_ppo_steps > 0``.
         """
         data = read_model_data(path, custom_objects, cls.__name__)
         resume = "cap" in data
@@ -202,6 +234,15 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         checked = CapArguments(**{**merged, "initial_cap": None} if resume else merged)
         if not resume:
             kwargs.pop("cap", None)
+        if checked.cvar_ppo_steps > 0:
+            if "rollout_buffer_class" in kwargs:
+                check_buffer_class(kwargs["rollout_buffer_class"], cls.selection_buffer_classes, _PHASE_NEEDS_SELECTION)
+            elif resume and data.get("rollout_buffer_class") in _PLAIN_BUFFERS:
+                kwargs["rollout_buffer_class"] = None  # saved without the phase: _setup_model picks the selection buffer
+            elif resume:
+                check_buffer_class(data.get("rollout_buffer_class"), cls.selection_buffer_classes, _PHASE_NEEDS_SELECTION)
+        # SB3's load runs _setup_model before the checked values are set below: it needs this one to pick the buffer.
+        kwargs["cvar_ppo_steps"] = checked.cvar_ppo_steps
         model = super().load(  # type: ignore[misc]
             path,
             env=env,
@@ -222,13 +263,29 @@ class ReturnCappingMixin(EpisodeReturnMixin):
             model.episode_returns = None
         return model
 
-    def _reward_adjustment(self) -> RewardAdjustment:
+    def collect_rollouts(self, *args: Any, **kwargs: Any) -> bool:
+        # SB3's env steps before this rollout decide; they count from the start of training (of the first learn() when
+        # a later one passes reset_num_timesteps=False), so a model resumed past the phase stays past it.
+        self.cvar_ppo_phase = self.num_timesteps < self.cvar_ppo_steps
+        return super().collect_rollouts(*args, **kwargs)
+
+    def _reward_adjustment(self) -> RewardAdjustment | None:
+        if self.cvar_ppo_phase:
+            return None  # CVaR-PPO learns from the raw rewards
         cap, weight = self.cap, self.uncapped_weight  # load() gives models saved before it existed the default 0
         return lambda previous, current, _raw: adjusted_rewards(previous, current, cap, weight)
 
     def _on_rollout_collected(self, episodes: EpisodeReturns) -> None:
         self.logger.record("rollout/cap", self.cap)
         returns = episodes.finished_returns
+        if self.cvar_ppo_phase:
+            # CVaR-PPO (paper Appendix A): train on the worst-α finished episodes only; the cap stays where it started,
+            # as when Return Capping continues a CVaR-PPO model from initial_cap.
+            buffer: Any = self.rollout_buffer  # type: ignore[attr-defined]  # a selection buffer (_setup_model, load)
+            buffer.set_mask(worst_episode_mask(episodes, self.n_steps, self.cvar_alpha))
+            if len(returns) > 0:
+                self.last_var = var(returns, self.cvar_alpha)
+            return
         name = type(self).__name__
         if len(returns) == 0:
             longest = int(episodes.lengths.max()) if episodes.lengths.size else 0
@@ -257,6 +314,14 @@ class ReturnCappingMixin(EpisodeReturnMixin):
         eta = cap_step(self.cap_eta, progress, "cap_eta")
         eta_down = None if self.cap_eta_down is None else cap_step(self.cap_eta_down, progress, "cap_eta_down")
         self.cap = update_cap(self.cap, self.last_var, eta, self.min_cap, eta_down)
+
+    def train(self) -> None:
+        if self.cvar_ppo_steps > 0:
+            self.logger.record("train/cvar_ppo_phase", int(self.cvar_ppo_phase))
+        # In the CVaR-PPO phase, CVaR-PPO's skips: no selected transition, or a single one to standardise.
+        if self.cvar_ppo_phase and not selection_is_trainable(self):
+            return
+        super().train()  # type: ignore[misc]
 
 
 class CappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, PPO):
@@ -312,6 +377,25 @@ class CappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, PPO):
         ``initial_cap`` above a return that many episodes share, ``cap_eta=1`` and a smaller ``cap_eta_down``, the cap
         takes a few updates to come down to the VaR and then follows it up at once: an exit from a plateau where the
         capped objective and the CVaR are flat. Not in the paper.
+    :param cvar_ppo_steps: Env steps of a first CVaR-PPO phase: an integer ``>= 0``; 0 (the default) is the paper's
+        method. A rollout is in the phase when SB3's ``num_timesteps`` at the start of its collection is below
+        ``cvar_ppo_steps`` (counted from the start of training: a model resumed with ``learn(...,
+        reset_num_timesteps=False)`` past the phase stays past it; ``reset_num_timesteps=True`` starts the count, and
+        the phase, again). A phase rollout is :class:`~sb3_cvar.CVaRPPO`'s with ``selection="episodes"``: raw rewards
+        (times ``training_options.reward_scale``), an update on the transitions of the rollout's worst-α finished
+        episodes only (skipped with a ``RuntimeWarning`` when none is selected, or one with ``normalize_advantage``),
+        and no cap update: the cap stays at its initial value (``rollout/cap`` is still logged). Later rollouts are
+        Return Capping's. Logged at every update when ``cvar_ppo_steps > 0`` (with SB3's other ``train/`` keys):
+        ``train/cvar_ppo_phase`` (1 in the phase, 0 after) and, in the phase, ``train/n_selected_transitions``. The
+        rollout buffer is then a :class:`~sb3_cvar.common.buffers.SelectedRolloutBuffer` (``SelectedDictRolloutBuffer``
+        for ``Dict`` observations); after the phase it selects every transition, and its minibatches are SB3's except
+        that a trailing one-transition minibatch joins the one before. Not in the paper. Why: on the unmasked discrete
+        Guarded Maze, Return Capping from scratch commits early to the risky guard route, while a two-stage pipeline,
+        CVaR-PPO for the first half of the budget and then Return Capping continuing its model, reached the safe route
+        on 10/10 selection seeds where the plain row had 3/10 (``benchmarks/study_findings.md``, arm
+        ``cvar_ppo_50k_nomask``). The phase built in here is not that pipeline (one model, with one set of
+        hyperparameters, one learning-rate schedule and one optimiser state across both parts) and has not been
+        screened itself.
     :param training_options: ``None`` (the default): SB3's ``PPO.train()``. Else a
         :class:`~sb3_cvar.common.training.TrainingOptions`, or a mapping of some of its fields (an RL Zoo row's nested
         ``training_options:`` key): the paper's reference code's PPO update (reward scale, advantage normalisation
@@ -331,7 +415,8 @@ class CappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, PPO):
     :param max_grad_norm: As PPO's.
     :param use_sde: As PPO's.
     :param sde_sample_freq: As PPO's.
-    :param rollout_buffer_class: As PPO's.
+    :param rollout_buffer_class: As PPO's; with ``cvar_ppo_steps > 0`` it must be a selection buffer if given (defaults
+        to the right one).
     :param rollout_buffer_kwargs: As PPO's.
     :param target_kl: As PPO's.
     :param stats_window_size: As PPO's.
@@ -356,6 +441,7 @@ class CappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, PPO):
         min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
         uncapped_weight: float = 0.0,
         cap_eta_down: CapStep | None = None,
+        cvar_ppo_steps: int = 0,
         training_options: TrainingOptions | Mapping[str, Any] | None = None,
         learning_rate: float | Schedule = 3e-4,
         n_steps: int = 2048,

@@ -13,6 +13,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_cvar.capped_ppo.capped_ppo import ReturnCappingMixin
+from sb3_cvar.common.buffers import MaskableSelectedDictRolloutBuffer, MaskableSelectedRolloutBuffer
 from sb3_cvar.common.capping import CapStep
 from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
 from sb3_cvar.common.wrappers import DEFAULT_EPISODE_STEP_LIMIT
@@ -43,6 +44,8 @@ class MaskableCappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, MaskablePPO
     :param min_cap_episode_step_limit: See :class:`~sb3_cvar.CappedPPO`.
     :param uncapped_weight: See :class:`~sb3_cvar.CappedPPO`.
     :param cap_eta_down: See :class:`~sb3_cvar.CappedPPO`.
+    :param cvar_ppo_steps: See :class:`~sb3_cvar.CappedPPO` (the phase's buffer is a
+        :class:`~sb3_cvar.common.buffers.MaskableSelectedRolloutBuffer`, which keeps the action masks).
     :param training_options: See :class:`~sb3_cvar.CappedPPO` (sb3-contrib's ``MaskablePPO.train()`` without them).
     :param learning_rate: As :class:`sb3_contrib.MaskablePPO`'s, and every argument below.
     :param n_steps: As MaskablePPO's.
@@ -56,7 +59,8 @@ class MaskableCappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, MaskablePPO
     :param ent_coef: As MaskablePPO's.
     :param vf_coef: As MaskablePPO's.
     :param max_grad_norm: As MaskablePPO's.
-    :param rollout_buffer_class: As MaskablePPO's.
+    :param rollout_buffer_class: As MaskablePPO's; with ``cvar_ppo_steps > 0`` it must be a
+        :class:`~sb3_cvar.common.buffers.MaskableSelectedRolloutBuffer` (or its ``Dict`` version) if given.
     :param rollout_buffer_kwargs: As MaskablePPO's.
     :param target_kl: As MaskablePPO's.
     :param stats_window_size: As MaskablePPO's.
@@ -67,6 +71,8 @@ class MaskableCappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, MaskablePPO
     :param device: As MaskablePPO's.
     :param _init_setup_model: As MaskablePPO's.
     """
+
+    selection_buffer_classes = (MaskableSelectedRolloutBuffer, MaskableSelectedDictRolloutBuffer)
 
     def __init__(
         self,
@@ -81,6 +87,7 @@ class MaskableCappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, MaskablePPO
         min_cap_episode_step_limit: int | None = DEFAULT_EPISODE_STEP_LIMIT,
         uncapped_weight: float = 0.0,
         cap_eta_down: CapStep | None = None,
+        cvar_ppo_steps: int = 0,
         training_options: TrainingOptions | Mapping[str, Any] | None = None,
         learning_rate: float | Schedule = 3e-4,
         n_steps: int = 2048,

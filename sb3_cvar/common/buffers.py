@@ -30,16 +30,18 @@ __all__ = [
 _FLAT_FIELDS = ("actions", "values", "log_probs", "advantages", "returns", "action_masks")
 
 
-def check_buffer_class(buffer_class: Any, accepted: tuple[type, type]) -> None:
+def check_buffer_class(buffer_class: Any, accepted: tuple[type, type], condition: str = "") -> None:
     """
     Refuse a ``rollout_buffer_class`` that is not one of an algorithm's buffers (or a subclass), at construction.
 
     :param buffer_class: The ``rollout_buffer_class`` argument (``None`` is accepted: the algorithm picks one).
     :param accepted: The algorithm's buffers: (flat observations, ``Dict`` observations).
+    :param condition: When the buffer must be one of them, for the error (``" when cvar_ppo_steps > 0 (...)"``);
+        empty when always.
     """
     if buffer_class is not None and not (isinstance(buffer_class, type) and issubclass(buffer_class, accepted)):
         names = ", ".join(cls.__name__ for cls in accepted)
-        raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None), got {buffer_class!r}")
+        raise ValueError(f"rollout_buffer_class must be {names} or a subclass (or None){condition}, got {buffer_class!r}")
 
 
 def default_buffer_class(accepted: tuple[type, type], observation_space: spaces.Space) -> type:

@@ -29,7 +29,15 @@ from sb3_cvar.common.risk import check_alpha
 from sb3_cvar.common.training import ConfigurableUpdateMixin, TrainingOptions, constructor_arguments
 from sb3_cvar.common.validation import check_raw_rewards
 
-__all__ = ["SELECTIONS", "CVaRPPO", "CVaRPPOArguments", "CVaRPPOMixin", "worst_episode_mask", "worst_frame_mask"]
+__all__ = [
+    "SELECTIONS",
+    "CVaRPPO",
+    "CVaRPPOArguments",
+    "CVaRPPOMixin",
+    "selection_is_trainable",
+    "worst_episode_mask",
+    "worst_frame_mask",
+]
 
 SelfCVaRPPO = TypeVar("SelfCVaRPPO", bound="CVaRPPOMixin")
 
@@ -82,6 +90,40 @@ def worst_frame_mask(episodes: EpisodeReturns, n_steps: int, alpha: float) -> np
         mask[episode.start : episode.start + taken, episode.env_index] = True
         wanted -= taken
     return mask
+
+
+def selection_is_trainable(model: Any) -> bool:
+    """
+    Whether PPO's update can run on the transitions a rollout's selection kept (CVaR-PPO's, and Return Capping's
+    CVaR-PPO phase); logs their number as ``train/n_selected_transitions``.
+
+    Not when none was selected (no episode finished in the rollout), nor when one was and ``normalize_advantage``
+    would standardise a single advantage: each is a ``RuntimeWarning`` that says so, and the caller skips the update.
+
+    :param model: The algorithm, in its ``train()``: a selection buffer as ``rollout_buffer``, a ``logger`` and
+        ``normalize_advantage``.
+    :return: Whether to run the update.
+    """
+    n_selected = model.rollout_buffer.n_selected
+    model.logger.record("train/n_selected_transitions", n_selected)
+    # stacklevel 3: the warning points at the caller of the algorithm's train(), as when train() warned itself.
+    if n_selected == 0:
+        warnings.warn(
+            f"{type(model).__name__}: no episode finished in this rollout, so no transition was selected; skipping "
+            "the update (increase n_steps so that rollouts contain complete episodes)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return False
+    if n_selected == 1 and model.normalize_advantage:
+        warnings.warn(
+            f"{type(model).__name__}: only one transition was selected in this rollout and one advantage cannot be "
+            "standardised; skipping the update (increase n_steps, or set normalize_advantage=False)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return False
+    return True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,25 +237,8 @@ class CVaRPPOMixin(EpisodeReturnMixin):
         self.rollout_buffer.set_mask(select(episodes, self.n_steps, self.cvar_alpha))
 
     def train(self) -> None:
-        n_selected = self.rollout_buffer.n_selected
-        self.logger.record("train/n_selected_transitions", n_selected)
-        if n_selected == 0:
-            warnings.warn(
-                f"{type(self).__name__}: no episode finished in this rollout, so no transition was selected; skipping "
-                "the update (increase n_steps so that rollouts contain complete episodes)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return
-        if n_selected == 1 and self.normalize_advantage:
-            warnings.warn(
-                f"{type(self).__name__}: only one transition was selected in this rollout and one advantage cannot be "
-                "standardised; skipping the update (increase n_steps, or set normalize_advantage=False)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return
-        super().train()  # type: ignore[misc]
+        if selection_is_trainable(self):
+            super().train()  # type: ignore[misc]
 
 
 class CVaRPPO(CVaRPPOMixin, ConfigurableUpdateMixin, PPO):  # type: ignore[misc]
