@@ -218,6 +218,15 @@ ARMS: dict[str, Arm] = by_name(*(
     # target); it stops once either is out of reach (no return on this maze is above -4).
     Arm("eps_ic_16_paper_masked", "the masked row (cap from 16) with Adam eps 1e-5, as the unmasked row took it",
         (_adam("1e-5"),), row="maze_paper_guard_masked"),
+    # The twenty-ninth session's: the first CVaR-PPO phase built into CappedPPO (cvar_ppo_steps), the one-command form
+    # of cvar_ppo_50k_nomask's pipeline (10/10 on seeds 340-349; as a two-row pipeline 8/10 on its block 2000), on
+    # the unmasked discrete maze's row (6/10 on block 1000): its first 50k of 100k steps train on the worst-alpha
+    # episodes' transitions with raw rewards and the cap held at the minimum cap, then Return Capping. Not the
+    # pipeline: one model, this row's rollouts (1,000 steps, not CVaR-PPO's 5,000) and no KL stop in the phase. The
+    # rule, written before its runs: the row takes it (then its next block) if at least 9 of seeds 350-359 end within
+    # 10% of -4; it stops once 9/10 is out of reach.
+    Arm("cvar_ppo_phase_50k_nomask", "the row with its first 50k steps a CVaR-PPO phase (cvar_ppo_steps 50000)",
+        ("cvar_ppo_steps:50000",), row="discrete_maze"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
