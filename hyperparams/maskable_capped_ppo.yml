@@ -27,6 +27,11 @@ CappedAutonomousVehicle-v0:
   # The minimum cap the paper used against its baselines: CVaR of the random policy.
   # Its other two: 27 (VaR of the optimal all-lane route) and 6 (CVaR of the expected-value policy).
   min_cap: -256.0
+  # Not in the paper (its cap starts at the minimum cap): the cap starts at 80, the goal reward, above every return,
+  # and comes down by 0.2 (up by cap_eta), so the policy learns to reach the goal before the cap is at the timeouts'
+  # returns (screen ic_80_vehicle; results: benchmarks/RESULTS.md).
+  initial_cap: 80.0
+  cap_eta_down: 0.2
   # Training as in the paper's reference-code PPO (rewards / 256, advantages standardised per rollout and recomputed
   # every epoch, smooth-L1 value loss with weight 1, minibatches drawn with replacement, PyTorch's default init), the
   # advantages' std floored at 1 (raw units) and KL early stopping (results: benchmarks/RESULTS.md).

@@ -36,6 +36,7 @@ _MAZE_UNMASKED = ("unmasked, as the paper's code; the reference code's PPO updat
                   "floor) and PyTorch's default initialisation")
 _MAZE_MASKED_IC = "masked (the paper's code does not mask this maze); otherwise as `maze_paper_guard`'s block 2000"
 _CAP_16 = "the cap starting at 16, above every return (at C^M)"
+_VEHICLE = f"masked, as the paper's code; {_REFERENCE_UPDATE} and KL early stopping"
 _REFERENCE_GUARD = "the reference code's guard (`guard_prob=0.05`, `fixed_guard_cost=64`, `penalty_steps=32`)"
 
 #: The README's short table: the shipped rows with a target, in this order, with how each differs from the paper
@@ -43,7 +44,8 @@ _REFERENCE_GUARD = "the reference code's guard (`guard_prob=0.05`, `fixed_guard_
 HEADLINE_ROWS: dict[str, str | dict[int, str]] = {
     "betting": _BETTING,
     "betting_088": "the reference code's `win_prob=0.88`; otherwise as `betting`",
-    "vehicle_masked": f"masked, as the paper's code; {_REFERENCE_UPDATE} and KL early stopping",
+    "vehicle_masked": {1000: _VEHICLE, 2000: f"{_VEHICLE}; the cap starting at 80, above every return, and coming "
+                       "down by 0.2 (up by the row's 0.6)"},
     "discrete_maze_masked": f"masked, as the paper's code; {_REFERENCE_UPDATE}; Adam ε 1e-5",
     "discrete_maze": "unmasked; otherwise as `discrete_maze_masked`",
     "discrete_maze_from_cvar_ppo": "not in the paper: CVaR-PPO for 50k steps, then `discrete_maze` for 50k",
