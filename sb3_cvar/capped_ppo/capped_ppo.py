@@ -394,8 +394,9 @@ class CappedPPO(ReturnCappingMixin, ConfigurableUpdateMixin, PPO):
         CVaR-PPO for the first half of the budget and then Return Capping continuing its model, reached the safe route
         on 10/10 selection seeds where the plain row had 3/10 (``benchmarks/study_findings.md``, arm
         ``cvar_ppo_50k_nomask``). The phase built in here is not that pipeline (one model, with one set of
-        hyperparameters, one learning-rate schedule and one optimiser state across both parts) and has not been
-        screened itself.
+        hyperparameters, one learning-rate schedule and one optimiser state across both parts). On that maze's row it
+        has not helped yet: 2 of 5 selection seeds at the safe route with ``cvar_ppo_steps=50000``, one left where every
+        episode times out and two on the guard route (arm ``cvar_ppo_phase_50k_nomask``); no shipped row uses it.
     :param training_options: ``None`` (the default): SB3's ``PPO.train()``. Else a
         :class:`~sb3_cvar.common.training.TrainingOptions`, or a mapping of some of its fields (an RL Zoo row's nested
         ``training_options:`` key): the paper's reference code's PPO update (reward scale, advantage normalisation
