@@ -8,6 +8,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+#: Four env copies' scripts with episodes of different lengths (with 6 steps per rollout, many straddle rollouts),
+#: shared by the CVaR-PPO selection tests.
+MIXED_SCRIPTS = [
+    [[1.0, 2.0, -4.0], [3.0, 3.0, 3.0, 3.0, 3.0], [-1.0]],
+    [[-2.0, 5.0], [0.5] * 7, [-6.0, -6.0]],
+    [[4.0, -1.0, -1.0, 6.0, -9.0, 2.0], [2.0, 2.0], [0.0]],
+    [[-3.0], [1.0, 1.0, 1.0], [8.0, -20.0]],
+]
+
 
 class ScriptedRewardEnv(gym.Env):
     """

@@ -230,7 +230,7 @@ def test_no_complete_episode_skips_the_update_with_a_warning() -> None:
     env = DummyVecEnv([lambda: VaryingReturnEnv(lengths=(50,))])
     model = CVaRPG("MlpPolicy", env, n_steps=10, batch_size=8, n_epochs=1, policy_kwargs=dict(net_arch=[4]), seed=0)
     before = [parameter.detach().clone() for parameter in model.policy.parameters()]
-    with pytest.warns(RuntimeWarning, match="no complete episode"):
+    with pytest.warns(RuntimeWarning, match="CVaRPG: no episode finished in this rollout, so no transition was selected"):
         model.learn(10)
     assert all(th.equal(a, b) for a, b in zip(before, model.policy.parameters(), strict=True))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
-from scripted_envs import MaskedScriptedEnv, ScriptedRewardEnv, expected_masks, reward_stream
+from scripted_envs import MIXED_SCRIPTS, MaskedScriptedEnv, ScriptedRewardEnv, expected_masks, reward_stream
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_cvar import CVaRPPO, MaskableCVaRPPO
@@ -13,12 +13,7 @@ from sb3_cvar.common.buffers import MaskableSelectedRolloutBuffer, SelectedRollo
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
-SCRIPTS = [
-    [[1.0, 2.0, -4.0], [3.0, 3.0, 3.0, 3.0, 3.0], [-1.0]],
-    [[-2.0, 5.0], [0.5] * 7, [-6.0, -6.0]],
-    [[4.0, -1.0, -1.0, 6.0, -9.0, 2.0], [2.0, 2.0], [0.0]],
-    [[-3.0], [1.0, 1.0, 1.0], [8.0, -20.0]],
-]
+SCRIPTS = MIXED_SCRIPTS
 
 
 def vec_env(masked: bool = False) -> DummyVecEnv:

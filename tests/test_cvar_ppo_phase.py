@@ -16,7 +16,7 @@ import torch as th
 from rl_zoo3.utils import StoreDict
 from sb3_contrib import MaskablePPO
 from sb3_contrib.common.maskable.buffers import MaskableRolloutBuffer
-from scripted_envs import MaskedScriptedEnv, ScriptedRewardEnv, reward_stream
+from scripted_envs import MIXED_SCRIPTS, MaskedScriptedEnv, ScriptedRewardEnv, reward_stream
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.env_util import make_vec_env
@@ -29,13 +29,7 @@ from sb3_cvar.common.capping import update_cap
 
 TINY = {"policy_kwargs": {"net_arch": [8]}, "n_epochs": 1, "device": "cpu", "seed": 0}
 
-# Four env copies with episodes of different lengths; with n_steps=6 many episodes straddle rollouts.
-SCRIPTS = [
-    [[1.0, 2.0, -4.0], [3.0, 3.0, 3.0, 3.0, 3.0], [-1.0]],
-    [[-2.0, 5.0], [0.5] * 7, [-6.0, -6.0]],
-    [[4.0, -1.0, -1.0, 6.0, -9.0, 2.0], [2.0, 2.0], [0.0]],
-    [[-3.0], [1.0, 1.0, 1.0], [8.0, -20.0]],
-]
+SCRIPTS = MIXED_SCRIPTS
 N_STEPS = 6
 K = N_STEPS * len(SCRIPTS)  # env steps per rollout
 

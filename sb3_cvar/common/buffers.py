@@ -8,6 +8,7 @@ store, for ``MaskablePPO``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Generator
 from typing import Any
 
@@ -24,6 +25,7 @@ __all__ = [
     "check_buffer_class",
     "default_buffer_class",
     "flatten_rollout",
+    "record_selection",
 ]
 
 # Per-transition arrays flattened before sampling; "action_masks" exists in the Maskable... buffers only.
@@ -154,3 +156,24 @@ class MaskableSelectedRolloutBuffer(_SelectedTransitionsMixin, MaskableRolloutBu
 class MaskableSelectedDictRolloutBuffer(_SelectedTransitionsMixin, MaskableDictRolloutBuffer):
     """The ``Dict``-observation version of :class:`MaskableSelectedRolloutBuffer`."""
 
+
+def record_selection(model: Any, stacklevel: int) -> bool:
+    """
+    Log how many transitions a rollout's selection kept (``train/n_selected_transitions``) and whether there are any.
+
+    With none (no episode finished in the rollout) a ``RuntimeWarning`` says so and that the update is skipped.
+
+    :param model: The algorithm, in its ``train()``: a selection buffer as ``rollout_buffer`` and a ``logger``.
+    :param stacklevel: The warning's ``stacklevel``, counted from the caller of this function.
+    :return: Whether any transition was selected.
+    """
+    n_selected = model.rollout_buffer.n_selected
+    model.logger.record("train/n_selected_transitions", n_selected)
+    if n_selected == 0:
+        warnings.warn(
+            f"{type(model).__name__}: no episode finished in this rollout, so no transition was selected; skipping "
+            "the update (increase n_steps so that rollouts contain complete episodes)",
+            RuntimeWarning,
+            stacklevel=stacklevel + 1,
+        )
+    return n_selected > 0

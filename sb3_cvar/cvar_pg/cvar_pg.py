@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from typing import Any, ClassVar, NamedTuple, cast
 
 import numpy as np
@@ -20,6 +19,7 @@ from sb3_cvar.common.buffers import (
     SelectedRolloutBuffer,
     check_buffer_class,
     default_buffer_class,
+    record_selection,
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
@@ -312,16 +312,9 @@ class CVaRPG(EpisodeReturnMixin, OnPolicyAlgorithm):
     def train(self) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        n_selected = self.rollout_buffer.n_selected
-        self.logger.record("train/n_selected_transitions", n_selected)
-        if n_selected == 0:
-            warnings.warn(
-                f"{type(self).__name__}: no complete episode in this rollout, so no transition was selected; skipping "
-                "the update (increase n_steps so that rollouts contain whole episodes)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
+        if not record_selection(self, stacklevel=2):
             return
+        n_selected = self.rollout_buffer.n_selected
         if not np.any(self.rollout_buffer.episode_weights):
             # Every selected return equals VaR̂: Equation 6's gradient is exactly zero, so there is nothing to step.
             self.logger.record("train/policy_gradient_loss", 0.0)

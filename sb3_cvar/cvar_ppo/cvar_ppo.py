@@ -23,6 +23,7 @@ from sb3_cvar.common.buffers import (
     SelectedRolloutBuffer,
     check_buffer_class,
     default_buffer_class,
+    record_selection,
 )
 from sb3_cvar.common.episodes import EpisodeReturnMixin, EpisodeReturns, worst_alpha_episodes
 from sb3_cvar.common.risk import check_alpha
@@ -104,18 +105,10 @@ def selection_is_trainable(model: Any) -> bool:
         ``normalize_advantage``.
     :return: Whether to run the update.
     """
-    n_selected = model.rollout_buffer.n_selected
-    model.logger.record("train/n_selected_transitions", n_selected)
-    # stacklevel 3: the warning points at the caller of the algorithm's train(), as when train() warned itself.
-    if n_selected == 0:
-        warnings.warn(
-            f"{type(model).__name__}: no episode finished in this rollout, so no transition was selected; skipping "
-            "the update (increase n_steps so that rollouts contain complete episodes)",
-            RuntimeWarning,
-            stacklevel=3,
-        )
+    # stacklevel 3: the warnings point at the caller of the algorithm's train(), as when train() warned itself.
+    if not record_selection(model, stacklevel=3):
         return False
-    if n_selected == 1 and model.normalize_advantage:
+    if model.rollout_buffer.n_selected == 1 and model.normalize_advantage:
         warnings.warn(
             f"{type(model).__name__}: only one transition was selected in this rollout and one advantage cannot be "
             "standardised; skipping the update (increase n_steps, or set normalize_advantage=False)",
