@@ -1,0 +1,403 @@
+"""Return Capping's update with the exact gradient, no sampling, on the discrete Guarded Maze (issue 41's question).
+
+The unmasked discrete maze's row ends on the guard route on 4 of the 10 seeds of its block 1000, the masked row on
+1; the paper's code has no runnable unmasked discrete maze to run beside it. This asks whether the early commitment
+is the method's or comes from the samples: with nothing estimated, does Return Capping, from a uniform policy and
+the cap at the minimum cap (the row's −90), reach the guard-avoiding route (−4, the optimal CVaR_0.2)?
+
+The maze is small enough to enumerate. A policy here is a table of logits per (cell, step): free parameters, all 0
+at the start (uniform), or the rows' policy network evaluated at each (cell, step) (:class:`NetworkLogits`). Before
+its first entry onto the guard an episode's running return is −(steps taken), so (cell, step) is exactly what the
+rows' policies observe there (cell one-hot and Σr); after it the policy here does not see the noise the guard paid
+(the rows' policies do), which only matters after the route is chosen. Under such a policy an episode's outcome is
+(the step it ends at, whether it reached the goal, how many times it entered the guard, k); given those the return
+is ``base + guard_std · √k · Z`` with ``Z ~ N(0, 1)``. :func:`outcomes` computes the probability of every outcome by
+a forward pass over (cell, k) in torch, so that ``E[min(R, C)]`` (:func:`capped_objective`, in closed form per
+outcome) has the exact policy gradient of the capped objective, and :func:`var_cvar` gives the exact VaR_α and
+CVaR_α of the policy.
+
+:func:`ascend` is Return Capping without samples: ``steps_per_update`` Adam steps on ``E[min(R, C)]`` at a fixed cap
+(the table at Adam's 1e-2, as ``betting_exact_pg``'s; the network at the rows' 1e-3 and ε 1e-5), then the package's
+cap rule (:func:`sb3_cvar.common.capping.update_cap`, η 0.2, the cap at least −90) with the exact VaR_0.2, for as
+many updates as the row has (100k steps / 1,000 per update). Masked, moves into a wall are never taken (the logits
+of invalid moves are −∞), as in ``maskable_capped_ppo``'s row.
+
+    python -m benchmarks.diagnoses.maze_exact_pg --update-results     # writes results/maze_exact_pg.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch as th
+from scipy.stats import norm
+from torch import nn
+
+from benchmarks.paths import RESULTS_DIR
+from sb3_cvar import CappedPPO
+from sb3_cvar.common.capping import update_cap
+from sb3_cvar.envs.guarded_maze_discrete import DEFAULT_RETURN_SCALE, MOVES, GuardedMazeDiscreteEnv
+
+__all__ = [
+    "MazeModel",
+    "NetworkLogits",
+    "Outcomes",
+    "ascend",
+    "capped_objective",
+    "main",
+    "maze_model",
+    "outcomes",
+    "var_cvar",
+]
+
+ALPHA = 0.2
+MIN_CAP = -90.0
+CAP_ETA = 0.2
+UPDATES = 100
+#: The runs of ``--update-results``: (masked, Adam steps per update, learning rate, policy, seed).
+RUNS = ((False, 20, 1e-2, "table", 0), (True, 20, 1e-2, "table", 0), (False, 20, 1e-3, "network", 0),
+        (True, 20, 1e-3, "network", 0), (False, 20, 1e-3, "network", 1))  # fmt: skip
+RESULTS_CSV = "maze_exact_pg.csv"
+KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed")
+
+
+@dataclass(frozen=True)
+class MazeModel:
+    """
+    The discrete maze's moves as index tensors over its free cells.
+
+    :param cells: The free cells, ``(row, col)``.
+    :param start: Index of the start cell.
+    :param target: ``[cell, action]``: the cell the move leads to (the same cell for a move into a wall).
+    :param entry: ``[cell, action]``: 1 where the move enters a guard cell.
+    :param reaches: ``[cell, action]``: ``True`` where the move reaches the goal.
+    :param valid: ``[cell, action]``: ``True`` where the move is not into a wall (the env's action mask).
+    :param max_steps: The horizon.
+    :param step_rewards: The per-step reward of steps 1..max_steps.
+    :param goal_reward: Added on reaching the goal.
+    :param guard_std: The guard noise's standard deviation per entry.
+    """
+
+    cells: tuple[tuple[int, int], ...]
+    start: int
+    target: th.Tensor
+    entry: th.Tensor
+    reaches: th.Tensor
+    valid: th.Tensor
+    max_steps: int
+    step_rewards: np.ndarray
+    goal_reward: float
+    guard_std: float
+
+
+def maze_model(env: GuardedMazeDiscreteEnv | None = None) -> MazeModel:
+    """
+    :param env: The core env (``None``: the paper's, the env's defaults).
+    :return: Its :class:`MazeModel`.
+    """
+    env = env if env is not None else GuardedMazeDiscreteEnv()
+    cells = tuple((r, c) for r in range(env.n_rows) for c in range(env.n_cols) if env.is_free(r, c))
+    index = {cell: i for i, cell in enumerate(cells)}
+    target, entry, reaches, valid = [], [], [], []
+    for r, c in cells:
+        for dr, dc in MOVES:
+            moved = env.is_free(r + dr, c + dc)
+            nxt = (r + dr, c + dc) if moved else (r, c)
+            target.append(index[nxt])
+            entry.append(int(moved and nxt in env.guards))
+            reaches.append(nxt == env.goal)
+            valid.append(moved)
+    shape = (len(cells), len(MOVES))
+    return MazeModel(
+        cells, index[env.start], th.tensor(target).reshape(shape), th.tensor(entry).reshape(shape),
+        th.tensor(reaches).reshape(shape), th.tensor(valid).reshape(shape), env.max_steps,
+        np.array([env.step_reward(t) for t in range(1, env.max_steps + 1)]), env.goal_reward, env.guard_std,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """
+    Every outcome of an episode under a policy: probability, base return and guard entries.
+
+    An outcome's return is ``base + guard_std · √k · Z``, ``Z ~ N(0, 1)``.
+
+    :param prob: Probability of each outcome (a tensor, differentiable in the policy's logits).
+    :param base: Its return without the guard noise.
+    :param entries: Its number of guard entries, k.
+    :param reached: Whether it reached the goal.
+    :param guard_std: The noise's standard deviation per entry.
+    """
+
+    prob: th.Tensor
+    base: np.ndarray
+    entries: np.ndarray
+    reached: np.ndarray
+    guard_std: float
+
+    @property
+    def scale(self) -> np.ndarray:
+        """The standard deviation of each outcome's return."""
+        return self.guard_std * np.sqrt(self.entries)
+
+
+def outcomes(model: MazeModel, logits: th.Tensor, masked: bool) -> Outcomes:
+    """
+    The exact outcome distribution of the policy ``softmax(logits[t, cell])``, by a forward pass over (cell, k).
+
+    :param model: The maze.
+    :param logits: ``[max_steps, n_cells, 4]``: the policy's logits at each step (0-based) and cell.
+    :param masked: Moves into a wall have probability 0 (the env's action mask).
+    :return: The :class:`Outcomes`: reaching the goal at each step with each k, and timing out with each k.
+    """
+    n_cells, horizon = len(model.cells), model.max_steps
+    k_max = horizon + 1  # at most one entry per step
+    # (cell, action) -> the next cell, as matrices over the moves that stay in the maze with and without a guard entry
+    # (the goal ends the episode: its moves go to `to_goal`).
+    target, entry, reaches = model.target.flatten(), model.entry.flatten().bool(), model.reaches.flatten()
+    moves = th.arange(target.numel())
+    stay = th.zeros(n_cells, target.numel(), dtype=th.float64)
+    stay[target[~reaches & ~entry], moves[~reaches & ~entry]] = 1.0
+    enter = th.zeros(n_cells, target.numel(), dtype=th.float64)
+    enter[target[~reaches & entry], moves[~reaches & entry]] = 1.0
+    to_goal = reaches.double()
+    mass = th.zeros(n_cells, k_max, dtype=th.float64)
+    mass[model.start, 0] = 1.0
+    probs, bases, ks, reached = [], [], [], []
+    cumulative = np.cumsum(model.step_rewards)
+    for t in range(horizon):
+        step_logits = logits[t].double()
+        if masked:
+            step_logits = step_logits.masked_fill(~model.valid, -math.inf)
+        policy = th.softmax(step_logits, dim=-1)  # [cell, action]
+        flow = (mass[:, None, :] * policy[:, :, None]).reshape(-1, k_max)  # [(cell, action), k]
+        probs.append(to_goal @ flow)  # reached at step t + 1, per k (the goal is not a guard cell)
+        bases.append(np.full(k_max, model.goal_reward + cumulative[t]))
+        ks.append(np.arange(k_max))
+        reached.append(np.ones(k_max, dtype=bool))
+        entered = enter @ flow
+        mass = stay @ flow + th.cat([th.zeros_like(entered[:, :1]), entered[:, :-1]], dim=1)
+    probs.append(mass.sum(dim=0))  # timed out
+    bases.append(np.full(k_max, cumulative[-1]))
+    ks.append(np.arange(k_max))
+    reached.append(np.zeros(k_max, dtype=bool))
+    return Outcomes(th.cat(probs), np.concatenate(bases), np.concatenate(ks), np.concatenate(reached),
+                    model.guard_std)  # fmt: skip
+
+
+def _shortfall(level: float, base: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``E[(level − X)^+]`` for ``X ~ N(base, scale²)`` (a point mass where ``scale`` is 0)."""
+    gap = level - base
+    safe = np.where(scale > 0, scale, 1.0)
+    gaussian = gap * norm.cdf(gap / safe) + safe * norm.pdf(gap / safe)
+    return np.where(scale > 0, gaussian, np.maximum(gap, 0.0))
+
+
+def capped_objective(out: Outcomes, cap: float) -> th.Tensor:
+    """
+    ``E[min(R, C)]`` of the outcomes: ``min(X, C) = C − (C − X)^+``, in closed form per outcome.
+
+    :param out: The policy's outcomes.
+    :param cap: The cap C.
+    :return: A scalar tensor, differentiable in the policy's logits.
+    """
+    per_outcome = cap - _shortfall(cap, out.base, out.scale)
+    return (out.prob * th.as_tensor(per_outcome)).sum()
+
+
+def var_cvar(out: Outcomes, alpha: float) -> tuple[float, float]:
+    """
+    The exact VaR_α (the lower α-quantile, by bisection on the mixture's CDF) and CVaR_α of the outcomes.
+
+    CVaR_α = VaR_α − E[(VaR_α − R)^+] / α (Rockafellar and Uryasev, 2000), which holds with atoms too.
+
+    :param out: The policy's outcomes.
+    :param alpha: The level in ``(0, 1]``.
+    :return: ``(VaR_α, CVaR_α)``.
+    """
+    prob = out.prob.detach().numpy()
+    scale = out.scale
+
+    def cdf(x: float) -> float:
+        safe = np.where(scale > 0, scale, 1.0)
+        below = np.where(scale > 0, norm.cdf((x - out.base) / safe), (out.base <= x).astype(float))
+        return float((prob * below).sum())
+
+    spread = 10.0 * float(scale.max(initial=0.0)) + 1.0
+    low, high = float(out.base.min()) - spread, float(out.base.max()) + spread
+    for _ in range(80):
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if cdf(middle) >= alpha else (middle, high)
+    var = high
+    return var, var - float((prob * _shortfall(var, out.base, scale)).sum()) / alpha
+
+
+def route_shares(out: Outcomes) -> tuple[float, float, float]:
+    """:return: The probability of reaching the goal without entering the guard, of reaching it through the guard,
+    and of timing out."""
+    prob = out.prob.detach().numpy()
+    safe = float(prob[out.reached & (out.entries == 0)].sum())
+    guard = float(prob[out.reached & (out.entries > 0)].sum())
+    return safe, guard, float(prob[~out.reached].sum())
+
+
+class NetworkLogits(nn.Module):
+    """
+    The discrete-maze rows' policy network (``MlpPolicy``, 256-256 ReLU, PyTorch's default initialisation, seeded) as
+    a ``[max_steps, n_cells, 4]`` table of logits: at step t and cell c it sees the env's observation there before
+    any guard entry (the cell's one-hot and Σr = the sum of the first t step rewards, times the env's return scale).
+
+    :param model: The maze.
+    :param seed: The network's seed.
+    """
+
+    def __init__(self, model: MazeModel, seed: int) -> None:
+        super().__init__()
+        env = gym.make("CappedGuardedMazeDiscrete-v0")
+        agent = CappedPPO("MlpPolicy", env, cvar_alpha=ALPHA, seed=seed, device="cpu",
+                          policy_kwargs={"net_arch": {"pi": [256, 256], "vf": [256, 256]}, "activation_fn": nn.ReLU,
+                                         "ortho_init": False})  # fmt: skip
+        core = env.unwrapped
+        assert isinstance(core, GuardedMazeDiscreteEnv)
+        self.policy = agent.policy
+        env.close()
+        running = np.concatenate([[0.0], np.cumsum(model.step_rewards)[:-1]]) * DEFAULT_RETURN_SCALE
+        obs = np.zeros((model.max_steps, len(model.cells), core.n_rows * core.n_cols + 1), dtype=np.float32)
+        for i, (r, c) in enumerate(model.cells):
+            obs[:, i, r * core.n_cols + c] = 1.0
+        obs[:, :, -1] = running[:, None]
+        self.register_buffer("obs", th.as_tensor(obs.reshape(-1, obs.shape[-1])))
+        self.shape = (model.max_steps, len(model.cells), len(MOVES))
+
+    def forward(self) -> th.Tensor:
+        """:return: The logits, ``[max_steps, n_cells, 4]``."""
+        features = self.policy.extract_features(self.obs, self.policy.pi_features_extractor)
+        latent = self.policy.mlp_extractor.forward_actor(features)
+        return self.policy.action_net(latent).reshape(self.shape)
+
+
+def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: int = UPDATES,
+           model: MazeModel | None = None, policy: str = "table", seed: int = 0) -> pd.DataFrame:  # fmt: skip
+    """
+    Return Capping with exact gradients from a uniform table (or the rows' network) and the cap at the minimum cap.
+
+    :param masked: Moves into walls are never taken.
+    :param steps_per_update: Adam steps on ``E[min(R, C)]`` at each cap.
+    :param learning_rate: Adam's learning rate.
+    :param updates: Cap updates.
+    :param model: The maze (``None``: the paper's).
+    :param policy: ``"table"`` (logits per (cell, step), all 0 at the start) or ``"network"``
+        (:class:`NetworkLogits`; Adam's ε 1e-5 as in the rows).
+    :param seed: The network's seed (unused by the table).
+    :return: One row per update (after its policy steps and before its cap update): the cap, the exact VaR and CVaR
+        of the policy, ``E[min(R, C)]`` and the route shares.
+    """
+    model = model if model is not None else maze_model()
+    if policy == "table":
+        table = th.zeros(model.max_steps, len(model.cells), len(MOVES), dtype=th.float64, requires_grad=True)
+        parameters, logits_of = [table], lambda: table
+        optimiser = th.optim.Adam(parameters, lr=learning_rate)
+    elif policy == "network":
+        network = NetworkLogits(model, seed)
+        logits_of = network
+        optimiser = th.optim.Adam(network.parameters(), lr=learning_rate, eps=1e-5)
+    else:
+        raise ValueError(f"policy must be 'table' or 'network', got {policy!r}")
+    cap, rows = MIN_CAP, []
+    for update in range(updates):
+        for _ in range(steps_per_update):
+            optimiser.zero_grad()
+            (-capped_objective(outcomes(model, logits_of(), masked), cap)).backward()
+            optimiser.step()
+        with th.no_grad():
+            out = outcomes(model, logits_of(), masked)
+            var, cvar = var_cvar(out, ALPHA)
+            safe, guard, timeout = route_shares(out)
+            rows.append({"update": update + 1, "cap": cap, "var": var, "cvar": cvar,
+                         "capped": float(capped_objective(out, cap)), "safe": safe, "guard": guard,
+                         "timeout": timeout})  # fmt: skip
+        cap = update_cap(cap, var, CAP_ETA, MIN_CAP)
+    return pd.DataFrame(rows)
+
+
+def _report(frame: pd.DataFrame) -> str:
+    lines = [
+        "# The discrete maze: Return Capping with the exact gradient",
+        "",
+        "Generated by `python -m benchmarks.diagnoses.maze_exact_pg --update-results` from `maze_exact_pg.csv` "
+        "(the module's docstring says what is computed). *Table*: logits per (cell, step), uniform at the start; "
+        "*network*: the rows' policy network and initialisation (seeded), on the observations before any guard "
+        f"entry. The cap from {MIN_CAP:g} by the package's rule (η {CAP_ETA}) with the exact VaR_{ALPHA}; "
+        f"{UPDATES} updates, as the rows' 100k steps of 1,000. *Safe*, *guard*, *timeout*: the policy's probability "
+        "of reaching the goal without entering the guard, through it, and of timing out; *peak guard*: the largest "
+        "guard share over the run and the update it was reached at. The optimum is −4 (the guard-avoiding route; "
+        "the 6-step route through the guard has a CVaR_0.2 of about −38).",
+        "",
+        "| masked | policy (seed) | Adam steps per update | learning rate | update | cap | exact VaR | exact CVaR | "
+        "safe | guard | timeout | peak guard |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, run in frame.groupby(list(KEYS), sort=False):
+        masked, steps, lr, policy, seed = key
+        run = run.sort_values("update")
+        peak = run.loc[run["guard"].idxmax()]
+        shown = f"{policy}" if policy == "table" else f"{policy} ({seed})"
+        for update in (1, 2, 5, 10, 20, 50, len(run)):
+            if update > len(run):
+                continue
+            row = run.iloc[update - 1]
+            lines.append(f"| {'yes' if masked else 'no'} | {shown} | {steps} | {lr:g} | {update} | {row.cap:.2f} | "
+                         f"{row['var']:.2f} | {row.cvar:.2f} | {row.safe:.3f} | {row.guard:.3f} | "
+                         f"{row.timeout:.3f} | {peak.guard:.3f} ({int(peak['update'])}) |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    Run the ascents and print (or write) the report.
+
+    With ``--update-results`` every finished run is appended to ``results/maze_exact_pg.csv`` as it ends, and runs
+    already there are not run again (a stopped run resumes).
+
+    :param argv: Command-line arguments (``None``: ``sys.argv[1:]``).
+    :return: Exit code.
+    """
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--update-results", action="store_true", help="write results/maze_exact_pg.{csv,md}")
+    parser.add_argument("--updates", type=int, default=UPDATES, help="cap updates per run")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    model = maze_model()
+    path = RESULTS_DIR / RESULTS_CSV
+    frame = pd.read_csv(path) if args.update_results and path.is_file() else pd.DataFrame(columns=[*KEYS, "update"])
+    done = {tuple(key) for key in frame[list(KEYS)].drop_duplicates().itertuples(index=False)}
+    for masked, steps, lr, policy, seed in RUNS:
+        if (masked, steps, lr, policy, seed) in done:
+            continue
+        run = ascend(masked, steps, lr, args.updates, model, policy, seed)
+        run.insert(0, "seed", seed)
+        run.insert(0, "policy", policy)
+        run.insert(0, "learning_rate", lr)
+        run.insert(0, "steps_per_update", steps)
+        run.insert(0, "masked", masked)
+        frame = run if frame.empty else pd.concat([frame, run], ignore_index=True)
+        print(f"masked={masked} steps={steps} lr={lr:g} {policy} {seed}:", run.iloc[-1].to_dict(), file=sys.stderr,
+              flush=True)  # fmt: skip
+        if args.update_results:
+            frame.to_csv(path, index=False)
+    text = _report(frame)
+    if args.update_results:
+        (RESULTS_DIR / "maze_exact_pg.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
