@@ -61,11 +61,17 @@ ALPHA = 0.2
 MIN_CAP = -90.0
 CAP_ETA = 0.2
 UPDATES = 100
-#: The runs of ``--update-results``: (masked, Adam steps per update, learning rate, policy, seed).
-RUNS = ((False, 20, 1e-2, "table", 0), (True, 20, 1e-2, "table", 0), (False, 20, 1e-3, "network", 0),
-        (True, 20, 1e-3, "network", 0), (False, 20, 1e-3, "network", 1))  # fmt: skip
+#: The runs of ``--update-results``: (masked, Adam steps per update, learning rate, policy, seed, the cap it starts
+#: from). Two start the network's cap where the safe route scores more than the guard route (0), and above the guard
+#: route's mean (16, as the continuous maze's rows). The exact ascent has no trust region (PPO's clipping keeps each
+#: of the rows' updates near its rollout's policy): the last two take steps a tenth the size.
+RUNS = ((False, 20, 1e-2, "table", 0, MIN_CAP), (True, 20, 1e-2, "table", 0, MIN_CAP),
+        (False, 20, 1e-3, "network", 0, MIN_CAP), (True, 20, 1e-3, "network", 0, MIN_CAP),
+        (False, 20, 1e-3, "network", 1, MIN_CAP), (False, 20, 1e-3, "network", 0, 0.0),
+        (False, 20, 1e-3, "network", 0, 16.0), (False, 20, 1e-4, "network", 0, MIN_CAP),
+        (True, 20, 1e-4, "network", 0, MIN_CAP))  # fmt: skip
 RESULTS_CSV = "maze_exact_pg.csv"
-KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed")
+KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed", "initial_cap")
 
 
 @dataclass(frozen=True)
@@ -284,7 +290,8 @@ class NetworkLogits(nn.Module):
 
 
 def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: int = UPDATES,
-           model: MazeModel | None = None, policy: str = "table", seed: int = 0) -> pd.DataFrame:  # fmt: skip
+           model: MazeModel | None = None, policy: str = "table", seed: int = 0,
+           initial_cap: float = MIN_CAP) -> pd.DataFrame:  # fmt: skip
     """
     Return Capping with exact gradients from a uniform table (or the rows' network) and the cap at the minimum cap.
 
@@ -296,6 +303,7 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
     :param policy: ``"table"`` (logits per (cell, step), all 0 at the start) or ``"network"``
         (:class:`NetworkLogits`; Adam's ε 1e-5 as in the rows).
     :param seed: The network's seed (unused by the table).
+    :param initial_cap: The cap of the first update (the rows': the minimum cap).
     :return: One row per update (after its policy steps and before its cap update): the cap, the exact VaR and CVaR
         of the policy, ``E[min(R, C)]`` and the route shares.
     """
@@ -310,7 +318,7 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
         optimiser = th.optim.Adam(network.parameters(), lr=learning_rate, eps=1e-5)
     else:
         raise ValueError(f"policy must be 'table' or 'network', got {policy!r}")
-    cap, rows = MIN_CAP, []
+    cap, rows = float(initial_cap), []
     for update in range(updates):
         for _ in range(steps_per_update):
             optimiser.zero_grad()
@@ -345,10 +353,11 @@ def _report(frame: pd.DataFrame) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, run in frame.groupby(list(KEYS), sort=False):
-        masked, steps, lr, policy, seed = key
+        masked, steps, lr, policy, seed, initial_cap = key
         run = run.sort_values("update")
         peak = run.loc[run["guard"].idxmax()]
         shown = f"{policy}" if policy == "table" else f"{policy} ({seed})"
+        shown += "" if initial_cap == MIN_CAP else f", cap from {initial_cap:g}"
         for update in (1, 2, 5, 10, 20, 50, len(run)):
             if update > len(run):
                 continue
@@ -377,11 +386,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     model = maze_model()
     path = RESULTS_DIR / RESULTS_CSV
     frame = pd.read_csv(path) if args.update_results and path.is_file() else pd.DataFrame(columns=[*KEYS, "update"])
+    if "initial_cap" not in frame:  # written before runs had other starts
+        frame.insert(list(frame.columns).index("seed") + 1, "initial_cap", MIN_CAP)
     done = {tuple(key) for key in frame[list(KEYS)].drop_duplicates().itertuples(index=False)}
-    for masked, steps, lr, policy, seed in RUNS:
-        if (masked, steps, lr, policy, seed) in done:
+    for masked, steps, lr, policy, seed, initial_cap in RUNS:
+        if (masked, steps, lr, policy, seed, initial_cap) in done:
             continue
-        run = ascend(masked, steps, lr, args.updates, model, policy, seed)
+        run = ascend(masked, steps, lr, args.updates, model, policy, seed, initial_cap)
+        run.insert(0, "initial_cap", initial_cap)
         run.insert(0, "seed", seed)
         run.insert(0, "policy", policy)
         run.insert(0, "learning_rate", lr)

@@ -118,8 +118,8 @@ def test_ascend_applies_the_cap_rule_to_the_exact_var_and_is_reported() -> None:
     for before, after in itertools.pairwise(frame.itertuples()):
         assert after.cap == pytest.approx(update_cap(before.cap, before.var, CAP_ETA, MIN_CAP))
     assert (frame[["safe", "guard", "timeout"]].sum(axis=1)).to_numpy() == pytest.approx(np.ones(3))
-    for column, value in (("seed", 0), ("policy", "table"), ("learning_rate", 1e-2), ("steps_per_update", 1),
-                          ("masked", True)):  # fmt: skip
+    for column, value in (("initial_cap", MIN_CAP), ("seed", 0), ("policy", "table"), ("learning_rate", 1e-2),
+                          ("steps_per_update", 1), ("masked", True)):  # fmt: skip
         frame.insert(0, column, value)
     report = _report(frame)
     last = frame.iloc[-1]
