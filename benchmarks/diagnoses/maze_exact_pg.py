@@ -77,29 +77,35 @@ KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed", "initia
 @dataclass(frozen=True)
 class MazeModel:
     """
-    The discrete maze's moves as index tensors over its free cells.
+    The discrete maze's moves over its free cells as matrices, and the layout of its episodes' outcomes.
+
+    The moves are indexed by (cell, action) flattened; a move into a wall leaves the agent in its cell. The outcomes
+    (:func:`outcomes`) are reaching the goal at steps 1..max_steps, then timing out, each with k = 0..max_steps guard
+    entries.
 
     :param cells: The free cells, ``(row, col)``.
     :param start: Index of the start cell.
-    :param target: ``[cell, action]``: the cell the move leads to (the same cell for a move into a wall).
-    :param entry: ``[cell, action]``: 1 where the move enters a guard cell.
-    :param reaches: ``[cell, action]``: ``True`` where the move reaches the goal.
+    :param stay: ``[cell, move]``: 1 where a move that does not end the episode or enter a guard leads to the cell.
+    :param enter: ``[cell, move]``: 1 where a move that enters a guard cell leads to the cell.
+    :param to_goal: ``[move]``: 1 where the move reaches the goal (the goal is not a guard cell).
     :param valid: ``[cell, action]``: ``True`` where the move is not into a wall (the env's action mask).
     :param max_steps: The horizon.
-    :param step_rewards: The per-step reward of steps 1..max_steps.
-    :param goal_reward: Added on reaching the goal.
+    :param base: Each outcome's return without the guard noise.
+    :param entries: Each outcome's number of guard entries, k.
+    :param reached: Whether each outcome reached the goal.
     :param guard_std: The guard noise's standard deviation per entry.
     """
 
     cells: tuple[tuple[int, int], ...]
     start: int
-    target: th.Tensor
-    entry: th.Tensor
-    reaches: th.Tensor
+    stay: th.Tensor
+    enter: th.Tensor
+    to_goal: th.Tensor
     valid: th.Tensor
     max_steps: int
-    step_rewards: np.ndarray
-    goal_reward: float
+    base: np.ndarray
+    entries: np.ndarray
+    reached: np.ndarray
     guard_std: float
 
 
@@ -120,12 +126,18 @@ def maze_model(env: GuardedMazeDiscreteEnv | None = None) -> MazeModel:
             entry.append(int(moved and nxt in env.guards))
             reaches.append(nxt == env.goal)
             valid.append(moved)
-    shape = (len(cells), len(MOVES))
-    return MazeModel(
-        cells, index[env.start], th.tensor(target).reshape(shape), th.tensor(entry).reshape(shape),
-        th.tensor(reaches).reshape(shape), th.tensor(valid).reshape(shape), env.max_steps,
-        np.array([env.step_reward(t) for t in range(1, env.max_steps + 1)]), env.goal_reward, env.guard_std,
-    )  # fmt: skip
+    n_moves = len(target)
+    matrices = {name: th.zeros(len(cells), n_moves, dtype=th.float64) for name in ("stay", "enter")}
+    for move, (cell, enters, ends) in enumerate(zip(target, entry, reaches, strict=True)):
+        if not ends:
+            matrices["enter" if enters else "stay"][cell, move] = 1.0
+    cumulative = np.cumsum([env.step_reward(t) for t in range(1, env.max_steps + 1)])
+    k_max = env.max_steps + 1  # at most one entry per step
+    base = np.concatenate([np.repeat(env.goal_reward + cumulative, k_max), np.full(k_max, cumulative[-1])])
+    reached = np.arange(base.size) < env.max_steps * k_max
+    return MazeModel(cells, index[env.start], matrices["stay"], matrices["enter"], th.tensor(reaches, dtype=th.float64),
+                     th.tensor(valid).reshape(len(cells), len(MOVES)), env.max_steps, base,
+                     np.tile(np.arange(k_max), env.max_steps + 1), reached, env.guard_std)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -163,39 +175,20 @@ def outcomes(model: MazeModel, logits: th.Tensor, masked: bool) -> Outcomes:
     :param masked: Moves into a wall have probability 0 (the env's action mask).
     :return: The :class:`Outcomes`: reaching the goal at each step with each k, and timing out with each k.
     """
-    n_cells, horizon = len(model.cells), model.max_steps
-    k_max = horizon + 1  # at most one entry per step
-    # (cell, action) -> the next cell, as matrices over the moves that stay in the maze with and without a guard entry
-    # (the goal ends the episode: its moves go to `to_goal`).
-    target, entry, reaches = model.target.flatten(), model.entry.flatten().bool(), model.reaches.flatten()
-    moves = th.arange(target.numel())
-    stay = th.zeros(n_cells, target.numel(), dtype=th.float64)
-    stay[target[~reaches & ~entry], moves[~reaches & ~entry]] = 1.0
-    enter = th.zeros(n_cells, target.numel(), dtype=th.float64)
-    enter[target[~reaches & entry], moves[~reaches & entry]] = 1.0
-    to_goal = reaches.double()
-    mass = th.zeros(n_cells, k_max, dtype=th.float64)
+    mass = th.zeros(len(model.cells), model.max_steps + 1, dtype=th.float64)  # [cell, k], the running episodes
     mass[model.start, 0] = 1.0
-    probs, bases, ks, reached = [], [], [], []
-    cumulative = np.cumsum(model.step_rewards)
-    for t in range(horizon):
+    probs = []
+    for t in range(model.max_steps):
         step_logits = logits[t].double()
         if masked:
             step_logits = step_logits.masked_fill(~model.valid, -math.inf)
         policy = th.softmax(step_logits, dim=-1)  # [cell, action]
-        flow = (mass[:, None, :] * policy[:, :, None]).reshape(-1, k_max)  # [(cell, action), k]
-        probs.append(to_goal @ flow)  # reached at step t + 1, per k (the goal is not a guard cell)
-        bases.append(np.full(k_max, model.goal_reward + cumulative[t]))
-        ks.append(np.arange(k_max))
-        reached.append(np.ones(k_max, dtype=bool))
-        entered = enter @ flow
-        mass = stay @ flow + th.cat([th.zeros_like(entered[:, :1]), entered[:, :-1]], dim=1)
+        flow = (mass[:, None, :] * policy[:, :, None]).reshape(-1, mass.shape[1])  # [move, k]
+        probs.append(model.to_goal @ flow)  # reached at step t + 1, per k
+        entered = model.enter @ flow
+        mass = model.stay @ flow + th.cat([th.zeros_like(entered[:, :1]), entered[:, :-1]], dim=1)
     probs.append(mass.sum(dim=0))  # timed out
-    bases.append(np.full(k_max, cumulative[-1]))
-    ks.append(np.arange(k_max))
-    reached.append(np.zeros(k_max, dtype=bool))
-    return Outcomes(th.cat(probs), np.concatenate(bases), np.concatenate(ks), np.concatenate(reached),
-                    model.guard_std)  # fmt: skip
+    return Outcomes(th.cat(probs), model.base, model.entries, model.reached, model.guard_std)
 
 
 def _shortfall(level: float, base: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -274,7 +267,7 @@ class NetworkLogits(nn.Module):
         assert isinstance(core, GuardedMazeDiscreteEnv)
         self.policy = agent.policy
         env.close()
-        running = np.concatenate([[0.0], np.cumsum(model.step_rewards)[:-1]]) * DEFAULT_RETURN_SCALE
+        running = np.cumsum([0.0] + [core.step_reward(t) for t in range(1, model.max_steps)]) * DEFAULT_RETURN_SCALE
         obs = np.zeros((model.max_steps, len(model.cells), core.n_rows * core.n_cols + 1), dtype=np.float32)
         for i, (r, c) in enumerate(model.cells):
             obs[:, i, r * core.n_cols + c] = 1.0
@@ -310,8 +303,8 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
     model = model if model is not None else maze_model()
     if policy == "table":
         table = th.zeros(model.max_steps, len(model.cells), len(MOVES), dtype=th.float64, requires_grad=True)
-        parameters, logits_of = [table], lambda: table
-        optimiser = th.optim.Adam(parameters, lr=learning_rate)
+        logits_of = lambda: table  # noqa: E731
+        optimiser = th.optim.Adam([table], lr=learning_rate)
     elif policy == "network":
         network = NetworkLogits(model, seed)
         logits_of = network
@@ -386,22 +379,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     model = maze_model()
     path = RESULTS_DIR / RESULTS_CSV
     frame = pd.read_csv(path) if args.update_results and path.is_file() else pd.DataFrame(columns=[*KEYS, "update"])
-    if "initial_cap" not in frame:  # written before runs had other starts
-        frame.insert(list(frame.columns).index("seed") + 1, "initial_cap", MIN_CAP)
     done = {tuple(key) for key in frame[list(KEYS)].drop_duplicates().itertuples(index=False)}
-    for masked, steps, lr, policy, seed, initial_cap in RUNS:
-        if (masked, steps, lr, policy, seed, initial_cap) in done:
+    for key in RUNS:
+        if key in done:
             continue
+        masked, steps, lr, policy, seed, initial_cap = key
         run = ascend(masked, steps, lr, args.updates, model, policy, seed, initial_cap)
-        run.insert(0, "initial_cap", initial_cap)
-        run.insert(0, "seed", seed)
-        run.insert(0, "policy", policy)
-        run.insert(0, "learning_rate", lr)
-        run.insert(0, "steps_per_update", steps)
-        run.insert(0, "masked", masked)
+        run = pd.concat([pd.DataFrame([dict(zip(KEYS, key, strict=True))] * len(run)), run], axis=1)
         frame = run if frame.empty else pd.concat([frame, run], ignore_index=True)
-        print(f"masked={masked} steps={steps} lr={lr:g} {policy} {seed}:", run.iloc[-1].to_dict(), file=sys.stderr,
-              flush=True)  # fmt: skip
+        print(run.iloc[-1].to_dict(), file=sys.stderr, flush=True)
         if args.update_results:
             frame.to_csv(path, index=False)
     text = _report(frame)
