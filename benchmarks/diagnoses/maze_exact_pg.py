@@ -41,6 +41,7 @@ from scipy.stats import norm
 from torch import nn
 
 from benchmarks.paths import RESULTS_DIR
+from benchmarks.runner.run import policy_kwargs_of, yaml_entry
 from sb3_cvar import CappedPPO
 from sb3_cvar.common.capping import update_cap
 from sb3_cvar.envs.guarded_maze_discrete import DEFAULT_RETURN_SCALE, MOVES, GuardedMazeDiscreteEnv
@@ -71,6 +72,7 @@ RUNS = ((False, 20, 1e-2, "table", 0, MIN_CAP), (True, 20, 1e-2, "table", 0, MIN
         (False, 20, 1e-3, "network", 0, 16.0), (False, 20, 1e-4, "network", 0, MIN_CAP),
         (True, 20, 1e-4, "network", 0, MIN_CAP))  # fmt: skip
 RESULTS_CSV = "maze_exact_pg.csv"
+ENV_ID = "CappedGuardedMazeDiscrete-v0"
 KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed", "initial_cap")
 
 
@@ -249,20 +251,23 @@ def route_shares(out: Outcomes) -> tuple[float, float, float]:
 
 class NetworkLogits(nn.Module):
     """
-    The discrete-maze rows' policy network (``MlpPolicy``, 256-256 ReLU, PyTorch's default initialisation, seeded) as
-    a ``[max_steps, n_cells, 4]`` table of logits: at step t and cell c it sees the env's observation there before
-    any guard entry (the cell's one-hot and Σr = the sum of the first t step rewards, times the env's return scale).
+    The discrete-maze row's policy network (``MlpPolicy`` with the ``policy_kwargs`` of its YAML row in
+    ``hyperparams/``, seeded) as a ``[max_steps, n_cells, 4]`` table of logits: at step t and cell c it sees the env's
+    observation there before any guard entry (the cell's one-hot and Σr = the sum of the first t step rewards, times
+    the env's return scale).
 
     :param model: The maze.
     :param seed: The network's seed.
+    :param masked: Whose row: ``maskable_capped_ppo``'s (``True``) or ``capped_ppo``'s.
     """
 
-    def __init__(self, model: MazeModel, seed: int) -> None:
+    def __init__(self, model: MazeModel, seed: int, masked: bool = False) -> None:
         super().__init__()
-        env = gym.make("CappedGuardedMazeDiscrete-v0")
-        agent = CappedPPO("MlpPolicy", env, cvar_alpha=ALPHA, seed=seed, device="cpu",
-                          policy_kwargs={"net_arch": {"pi": [256, 256], "vf": [256, 256]}, "activation_fn": nn.ReLU,
-                                         "ortho_init": False})  # fmt: skip
+        policy_kwargs = policy_kwargs_of(yaml_entry("maskable_capped_ppo" if masked else "capped_ppo", ENV_ID))
+        #: Adam's ε of the row (its ``optimizer_kwargs``), for :func:`ascend`'s optimiser.
+        self.adam_eps = float(policy_kwargs.pop("optimizer_kwargs", {}).get("eps", 1e-8))
+        env = gym.make(ENV_ID)
+        agent = CappedPPO("MlpPolicy", env, cvar_alpha=ALPHA, seed=seed, device="cpu", policy_kwargs=policy_kwargs)
         core = env.unwrapped
         assert isinstance(core, GuardedMazeDiscreteEnv)
         self.policy = agent.policy
@@ -294,7 +299,7 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
     :param updates: Cap updates.
     :param model: The maze (``None``: the paper's).
     :param policy: ``"table"`` (logits per (cell, step), all 0 at the start) or ``"network"``
-        (:class:`NetworkLogits`; Adam's ε 1e-5 as in the rows).
+        (:class:`NetworkLogits`; Adam's ε the row's).
     :param seed: The network's seed (unused by the table).
     :param initial_cap: The cap of the first update (the rows': the minimum cap).
     :return: One row per update (after its policy steps and before its cap update): the cap, the exact VaR and CVaR
@@ -306,9 +311,9 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
         logits_of = lambda: table  # noqa: E731
         optimiser = th.optim.Adam([table], lr=learning_rate)
     elif policy == "network":
-        network = NetworkLogits(model, seed)
+        network = NetworkLogits(model, seed, masked)
         logits_of = network
-        optimiser = th.optim.Adam(network.parameters(), lr=learning_rate, eps=1e-5)
+        optimiser = th.optim.Adam(network.parameters(), lr=learning_rate, eps=network.adam_eps)
     else:
         raise ValueError(f"policy must be 'table' or 'network', got {policy!r}")
     cap, rows = float(initial_cap), []

@@ -187,6 +187,20 @@ def yaml_entry(algo: str, env: str, hyperparams_dir: Path = HYPERPARAMS_DIR) -> 
     return entries.get(env) or entries["default"]
 
 
+def policy_kwargs_of(entry: dict) -> dict:
+    """
+    A YAML row's ``policy_kwargs`` as the dict RL Zoo passes to the algorithm (the zoo evaluates the string with
+    ``nn`` in scope, as here).
+
+    :param entry: The row (:func:`yaml_entry`).
+    :return: The policy's keyword arguments (empty if the row has none).
+    """
+    from torch import nn  # here: the runner's other functions do not need torch
+
+    kwargs = entry.get("policy_kwargs", {})
+    return dict(eval(kwargs, {"dict": dict, "nn": nn})) if isinstance(kwargs, str) else dict(kwargs)
+
+
 def is_done(run: Run, runs_dir: Path) -> bool:
     """
     Whether the run finished successfully (its ``done.json`` exists with return code 0).

@@ -28,6 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 from benchmarks.paths import RESULTS_DIR
+from benchmarks.runner.run import policy_kwargs_of
 from sb3_cvar import CappedPPO, CVaRPPO
 from sb3_cvar.zoo import HYPERPARAMS_DIR
 
@@ -58,7 +59,7 @@ def paper_settings() -> dict:
     row = dict(yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())[ENV_ID])
     for key in ("n_timesteps", "policy"):
         row.pop(key)
-    row["policy_kwargs"] = eval(row["policy_kwargs"], {"dict": dict, "nn": torch.nn})  # the zoo evaluates it the same way
+    row["policy_kwargs"] = policy_kwargs_of(row)
     return row
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch as th
 
+from benchmarks.diagnoses import maze_exact_pg
 from benchmarks.diagnoses.maze_exact_pg import (
     ALPHA,
     CAP_ETA,
@@ -24,6 +25,7 @@ from benchmarks.diagnoses.maze_exact_pg import (
     route_shares,
     var_cvar,
 )
+from benchmarks.runner.run import policy_kwargs_of, yaml_entry
 from sb3_cvar.common.capping import update_cap
 from sb3_cvar.envs.guarded_maze_discrete import MOVES, GuardedMazeDiscreteEnv
 from sb3_cvar.exact.guarded_maze import maze_routes
@@ -143,6 +145,30 @@ def test_the_network_sees_the_envs_observations_before_the_guard() -> None:
         assert probs[t, index].numpy() == pytest.approx(expected.numpy(), abs=1e-6)
         obs, *_ = env.step(MOVES.index((nxt[0] - cell[0], nxt[1] - cell[1])))
     env.close()
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_the_network_is_the_rows_from_its_yaml(masked: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The network and Adam's eps come from the row's ``policy_kwargs``: a changed row changes the diagnosis."""
+    algo = "maskable_capped_ppo" if masked else "capped_ppo"
+    row = yaml_entry(algo, "CappedGuardedMazeDiscrete-v0")
+    network = NetworkLogits(MODEL, seed=0, masked=masked)
+    widths = [layer.out_features for layer in network.policy.mlp_extractor.policy_net if isinstance(layer, th.nn.Linear)]
+    assert widths == policy_kwargs_of(row)["net_arch"]["pi"]
+    assert network.adam_eps == policy_kwargs_of(row)["optimizer_kwargs"]["eps"]
+    changed = {**row, "policy_kwargs": "dict(net_arch=dict(pi=[8], vf=[8]), activation_fn=nn.Tanh)"}
+    monkeypatch.setattr(maze_exact_pg, "yaml_entry", lambda algo_, env: changed if algo_ == algo else row)
+    small = NetworkLogits(MODEL, seed=0, masked=masked)
+    assert [layer.out_features for layer in small.policy.mlp_extractor.policy_net if isinstance(layer, th.nn.Linear)] == [8]
+    assert isinstance(small.policy.mlp_extractor.policy_net[1], th.nn.Tanh)
+    assert small.adam_eps == 1e-8  # PyTorch's default when the row sets none
+
+
+def test_policy_kwargs_of_evaluates_the_zoo_string() -> None:
+    assert policy_kwargs_of({"policy_kwargs": "dict(net_arch=[4, 4], activation_fn=nn.ReLU)"}) == {
+        "net_arch": [4, 4], "activation_fn": th.nn.ReLU}  # fmt: skip
+    assert policy_kwargs_of({"policy_kwargs": {"net_arch": [3]}}) == {"net_arch": [3]}
+    assert policy_kwargs_of({}) == {}
 
 
 def test_ascend_rejects_an_unknown_policy() -> None:
