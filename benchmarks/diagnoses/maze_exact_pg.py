@@ -20,7 +20,9 @@ CVaR_α of the policy.
 (the table at Adam's 1e-2, as ``betting_exact_pg``'s; the network at the rows' 1e-3 and ε 1e-5), then the package's
 cap rule (:func:`sb3_cvar.common.capping.update_cap`, η 0.2, the cap at least −90) with the exact VaR_0.2, for as
 many updates as the row has (100k steps / 1,000 per update). Masked, moves into a wall are never taken (the logits
-of invalid moves are −∞), as in ``maskable_capped_ppo``'s row.
+of invalid moves are −∞), as in ``maskable_capped_ppo``'s row. With ``entropy_coef`` β the ascent is on
+``E[min(R, C)] + β · E[Σ_t H(π(·|s_t))]``, the policy's entropy summed over an episode's steps (as PPO's entropy
+bonus is per step): does a policy kept spread find the guard-avoiding route?
 
     python -m benchmarks.diagnoses.maze_exact_pg --update-results     # writes results/maze_exact_pg.md
 """
@@ -62,18 +64,30 @@ ALPHA = 0.2
 MIN_CAP = -90.0
 CAP_ETA = 0.2
 UPDATES = 100
+#: The entropy bonuses tried on the network (raw return units per nat and step; an episode's entropy is at most
+#: ln 4 = 1.39 per step): does keeping the policy spread carry the network past the guard route?
+ENTROPY_COEFS = (0.1, 0.3, 1.0)
+#: (masked, seed, β, updates) of the runs with the bonus in the first updates only, then Return Capping's objective
+#: alone.
+ENTROPY_ANNEALED = ((False, 0, 0.1, 20), (False, 0, 0.1, 50), (False, 1, 0.1, 20), (True, 0, 0.1, 20),
+                    (False, 0, 0.03, 20))  # fmt: skip
 #: The runs of ``--update-results``: (masked, Adam steps per update, learning rate, policy, seed, the cap it starts
-#: from). Two start the network's cap where the safe route scores more than the guard route (0), and above the guard
-#: route's mean (16, as the continuous maze's rows). The exact ascent has no trust region (PPO's clipping keeps each
-#: of the rows' updates near its rollout's policy): the last two take steps a tenth the size.
-RUNS = ((False, 20, 1e-2, "table", 0, MIN_CAP), (True, 20, 1e-2, "table", 0, MIN_CAP),
-        (False, 20, 1e-3, "network", 0, MIN_CAP), (True, 20, 1e-3, "network", 0, MIN_CAP),
-        (False, 20, 1e-3, "network", 1, MIN_CAP), (False, 20, 1e-3, "network", 0, 0.0),
-        (False, 20, 1e-3, "network", 0, 16.0), (False, 20, 1e-4, "network", 0, MIN_CAP),
-        (True, 20, 1e-4, "network", 0, MIN_CAP))  # fmt: skip
+#: from, the entropy bonus β). Two start the network's cap where the safe route scores more than the guard route (0),
+#: and above the guard route's mean (16, as the continuous maze's rows). The exact ascent has no trust region (PPO's
+#: clipping keeps each of the rows' updates near its rollout's policy): two take steps a tenth the size. The last add
+#: an entropy bonus (for every update, the last element; or for the first ones).
+RUNS = tuple((*run, UPDATES) for run in (
+    (False, 20, 1e-2, "table", 0, MIN_CAP, 0.0), (True, 20, 1e-2, "table", 0, MIN_CAP, 0.0),
+    (False, 20, 1e-3, "network", 0, MIN_CAP, 0.0), (True, 20, 1e-3, "network", 0, MIN_CAP, 0.0),
+    (False, 20, 1e-3, "network", 1, MIN_CAP, 0.0), (False, 20, 1e-3, "network", 0, 0.0, 0.0),
+    (False, 20, 1e-3, "network", 0, 16.0, 0.0), (False, 20, 1e-4, "network", 0, MIN_CAP, 0.0),
+    (True, 20, 1e-4, "network", 0, MIN_CAP, 0.0),
+    *((False, 20, 1e-3, "network", 0, MIN_CAP, beta) for beta in ENTROPY_COEFS),
+)) + tuple((masked, 20, 1e-3, "network", seed, MIN_CAP, beta, until)
+        for masked, seed, beta, until in ENTROPY_ANNEALED)  # fmt: skip
 RESULTS_CSV = "maze_exact_pg.csv"
 ENV_ID = "CappedGuardedMazeDiscrete-v0"
-KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed", "initial_cap")
+KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed", "initial_cap", "entropy_coef", "entropy_updates")
 
 
 @dataclass(frozen=True)
@@ -154,6 +168,8 @@ class Outcomes:
     :param entries: Its number of guard entries, k.
     :param reached: Whether it reached the goal.
     :param guard_std: The noise's standard deviation per entry.
+    :param entropy: The expected sum over an episode's steps of the policy's entropy (nats) at the cells it visits
+        (a tensor, differentiable in the logits).
     """
 
     prob: th.Tensor
@@ -161,6 +177,7 @@ class Outcomes:
     entries: np.ndarray
     reached: np.ndarray
     guard_std: float
+    entropy: th.Tensor
 
     @property
     def scale(self) -> np.ndarray:
@@ -179,18 +196,22 @@ def outcomes(model: MazeModel, logits: th.Tensor, masked: bool) -> Outcomes:
     """
     mass = th.zeros(len(model.cells), model.max_steps + 1, dtype=th.float64)  # [cell, k], the running episodes
     mass[model.start, 0] = 1.0
-    probs = []
+    probs, entropy = [], th.zeros((), dtype=th.float64)
     for t in range(model.max_steps):
         step_logits = logits[t].double()
         if masked:
             step_logits = step_logits.masked_fill(~model.valid, -math.inf)
         policy = th.softmax(step_logits, dim=-1)  # [cell, action]
+        log_policy = th.log_softmax(step_logits, dim=-1)
+        if masked:  # 0 · log 0 is 0; the masked fill also keeps the gradient of the −∞ entries at 0, not NaN
+            log_policy = log_policy.masked_fill(~model.valid, 0.0)
+        entropy = entropy - (mass.sum(dim=1) * (policy * log_policy).sum(dim=1)).sum()
         flow = (mass[:, None, :] * policy[:, :, None]).reshape(-1, mass.shape[1])  # [move, k]
         probs.append(model.to_goal @ flow)  # reached at step t + 1, per k
         entered = model.enter @ flow
         mass = model.stay @ flow + th.cat([th.zeros_like(entered[:, :1]), entered[:, :-1]], dim=1)
     probs.append(mass.sum(dim=0))  # timed out
-    return Outcomes(th.cat(probs), model.base, model.entries, model.reached, model.guard_std)
+    return Outcomes(th.cat(probs), model.base, model.entries, model.reached, model.guard_std, entropy)
 
 
 def _shortfall(level: float, base: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -289,7 +310,8 @@ class NetworkLogits(nn.Module):
 
 def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: int = UPDATES,
            model: MazeModel | None = None, policy: str = "table", seed: int = 0,
-           initial_cap: float = MIN_CAP) -> pd.DataFrame:  # fmt: skip
+           initial_cap: float = MIN_CAP, entropy_coef: float = 0.0,
+           entropy_updates: int | None = None) -> pd.DataFrame:  # fmt: skip
     """
     Return Capping with exact gradients from a uniform table (or the rows' network) and the cap at the minimum cap.
 
@@ -302,6 +324,9 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
         (:class:`NetworkLogits`; Adam's ε the row's).
     :param seed: The network's seed (unused by the table).
     :param initial_cap: The cap of the first update (the rows': the minimum cap).
+    :param entropy_coef: β of an entropy bonus: the ascent is on ``E[min(R, C)] + β · E[Σ_t H(π(·|s_t))]`` (raw
+        return units per nat; 0: Return Capping's objective alone).
+    :param entropy_updates: The bonus is in the first this many updates, then off (``None``: in all of them).
     :return: One row per update (after its policy steps and before its cap update): the cap, the exact VaR and CVaR
         of the policy, ``E[min(R, C)]`` and the route shares.
     """
@@ -318,9 +343,11 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
         raise ValueError(f"policy must be 'table' or 'network', got {policy!r}")
     cap, rows = float(initial_cap), []
     for update in range(updates):
+        beta = entropy_coef if entropy_updates is None or update < entropy_updates else 0.0
         for _ in range(steps_per_update):
             optimiser.zero_grad()
-            (-capped_objective(outcomes(model, logits_of(), masked), cap)).backward()
+            out = outcomes(model, logits_of(), masked)
+            (-(capped_objective(out, cap) + beta * out.entropy)).backward()
             optimiser.step()
         with th.no_grad():
             out = outcomes(model, logits_of(), masked)
@@ -344,18 +371,21 @@ def _report(frame: pd.DataFrame) -> str:
         f"{UPDATES} updates, as the rows' 100k steps of 1,000. *Safe*, *guard*, *timeout*: the policy's probability "
         "of reaching the goal without entering the guard, through it, and of timing out; *peak guard*: the largest "
         "guard share over the run and the update it was reached at. The optimum is −4 (the guard-avoiding route; "
-        "the 6-step route through the guard has a CVaR_0.2 of about −38).",
+        "the 6-step route through the guard has a CVaR_0.2 of about −38). *Entropy β*: the ascent is on "
+        "E[min(R, C)] + β · E[Σ_t H(π(·|s_t))] (raw return units per nat and step).",
         "",
         "| masked | policy (seed) | Adam steps per update | learning rate | update | cap | exact VaR | exact CVaR | "
         "safe | guard | timeout | peak guard |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, run in frame.groupby(list(KEYS), sort=False):
-        masked, steps, lr, policy, seed, initial_cap = key
+        masked, steps, lr, policy, seed, initial_cap, entropy_coef, entropy_updates = key
         run = run.sort_values("update")
         peak = run.loc[run["guard"].idxmax()]
         shown = f"{policy}" if policy == "table" else f"{policy} ({seed})"
         shown += "" if initial_cap == MIN_CAP else f", cap from {initial_cap:g}"
+        shown += f", entropy β {entropy_coef:g}" if entropy_coef else ""
+        shown += f" for {entropy_updates} updates" if entropy_coef and entropy_updates < len(run) else ""
         for update in (1, 2, 5, 10, 20, 50, len(run)):
             if update > len(run):
                 continue
@@ -388,8 +418,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for key in RUNS:
         if key in done:
             continue
-        masked, steps, lr, policy, seed, initial_cap = key
-        run = ascend(masked, steps, lr, args.updates, model, policy, seed, initial_cap)
+        masked, steps, lr, policy, seed, initial_cap, entropy_coef, entropy_updates = key
+        run = ascend(masked, steps, lr, args.updates, model, policy, seed, initial_cap, entropy_coef, entropy_updates)
         run = pd.concat([pd.DataFrame([dict(zip(KEYS, key, strict=True))] * len(run)), run], axis=1)
         frame = run if frame.empty else pd.concat([frame, run], ignore_index=True)
         print(run.iloc[-1].to_dict(), file=sys.stderr, flush=True)

@@ -227,6 +227,19 @@ ARMS: dict[str, Arm] = by_name(*(
     # 10% of -4; it stops once 9/10 is out of reach.
     Arm("cvar_ppo_phase_50k_nomask", "the row with its first 50k steps a CVaR-PPO phase (cvar_ppo_steps 50000)",
         ("cvar_ppo_steps:50000",), row="discrete_maze"),
+    # The thirty-second session's: the exact ascent (diagnoses.maze_exact_pg, the rows' network, the cap from -90)
+    # reaches -4 with an entropy bonus of beta 0.1 (raw return units per nat and step) in its first 20 of 100 updates
+    # and none after; without a bonus it commits to the guard route (7/7), with one throughout it ends on a wandering
+    # safe route (-81 at beta 0.1, timeouts at 1). The row's policy loss is on advantages standardised over the rollout,
+    # so a coefficient c weighs as beta = c * (the advantages' raw std, a few units early on): two coefficients for the
+    # first 20k of the 100k steps (the 20 updates), then the row's 1e-5 (ent_0.01_to_50k_nomask, 5/10 on seeds
+    # 310-319, held a weaker bonus for longer). The rule, written before their runs: on seeds 360-369 the row takes the
+    # arm with more runs within 10% of -4 if it has at least 9 (a tie: the smaller coefficient), then block 2000 of
+    # discrete_maze; each arm stops once 9/10 is out of reach.
+    *(Arm(f"ent_{coef}_to_20k_nomask", f"an entropy bonus of {coef} for the first 20k steps (20 updates), then the "
+          "row's 1e-5: the exact ascent's annealed bonus", (f"ent_coef:{coef}", "callback:[{'sb3_cvar.callbacks."
+          "EntropyCoefficientSchedule': {'schedule': {20000: 1e-05}}}]"), row="discrete_maze")
+      for coef in ("0.03", "0.1")),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds

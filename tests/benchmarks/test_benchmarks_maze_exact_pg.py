@@ -4,6 +4,7 @@ closed forms and Monte Carlo episodes of the env, its gradient against finite di
 from __future__ import annotations
 
 import itertools
+import math
 from statistics import NormalDist
 
 import gymnasium as gym
@@ -99,18 +100,24 @@ def test_outcomes_match_episodes_of_the_env(masked: bool) -> None:
     assert capped.mean() == pytest.approx(float(capped_objective(out, cap)), abs=4 * capped.std() / np.sqrt(n))
 
 
-def test_the_gradient_is_the_objectives() -> None:
+@pytest.mark.parametrize("masked", [False, True])
+def test_the_gradient_is_the_objectives(masked: bool) -> None:
+    """Of ``E[min(R, C)] + β · entropy``, against finite differences (masked: no NaN from the invalid moves)."""
     rng = np.random.default_rng(0)
     logits = th.as_tensor(rng.normal(0.0, 1.0, (MODEL.max_steps, len(MODEL.cells), len(MOVES)))).requires_grad_(True)
-    capped_objective(outcomes(MODEL, logits, False), -30.0).backward()
-    assert logits.grad is not None
+
+    def objective(values: th.Tensor) -> th.Tensor:
+        out = outcomes(MODEL, values, masked)
+        return capped_objective(out, -30.0) + 0.7 * out.entropy
+
+    objective(logits).backward()
+    assert logits.grad is not None and bool(th.isfinite(logits.grad).all())
     for index in [(0, MODEL.start, 0), (3, MODEL.start + 1, 1), (5, MODEL.cells.index((6, 4)), 0)]:
         with th.no_grad():
             plus, minus = logits.clone(), logits.clone()
             plus[index] += 1e-5
             minus[index] -= 1e-5
-            slope = (capped_objective(outcomes(MODEL, plus, False), -30.0)
-                     - capped_objective(outcomes(MODEL, minus, False), -30.0)) / 2e-5  # fmt: skip
+            slope = (objective(plus) - objective(minus)) / 2e-5
         assert float(logits.grad[index]) == pytest.approx(float(slope), rel=1e-4, abs=1e-8)
 
 
@@ -120,14 +127,40 @@ def test_ascend_applies_the_cap_rule_to_the_exact_var_and_is_reported() -> None:
     for before, after in itertools.pairwise(frame.itertuples()):
         assert after.cap == pytest.approx(update_cap(before.cap, before.var, CAP_ETA, MIN_CAP))
     assert (frame[["safe", "guard", "timeout"]].sum(axis=1)).to_numpy() == pytest.approx(np.ones(3))
-    for column, value in (("initial_cap", MIN_CAP), ("seed", 0), ("policy", "table"), ("learning_rate", 1e-2),
-                          ("steps_per_update", 1), ("masked", True)):  # fmt: skip
+    for column, value in (("entropy_updates", 3), ("entropy_coef", 0.0), ("initial_cap", MIN_CAP), ("seed", 0),
+                          ("policy", "table"), ("learning_rate", 1e-2), ("steps_per_update", 1),
+                          ("masked", True)):  # fmt: skip
         frame.insert(0, column, value)
     report = _report(frame)
     last = frame.iloc[-1]
     peak = frame["guard"].idxmax()
     assert (f"| yes | table | 1 | 0.01 | 3 | {last.cap:.2f} | {last['var']:.2f} | {last.cvar:.2f} | {last.safe:.3f} | "
             f"{last.guard:.3f} | {last.timeout:.3f} | {frame.guard[peak]:.3f} ({peak + 1}) |") in report  # fmt: skip
+
+
+def test_the_entropy_is_the_expected_number_of_decisions_times_ln4_under_a_uniform_policy() -> None:
+    out = outcomes(MODEL, th.zeros(MODEL.max_steps, len(MODEL.cells), len(MOVES)), masked=False)
+    k_max = MODEL.max_steps + 1
+    steps = np.where(out.reached, np.arange(out.base.size) // k_max + 1, MODEL.max_steps)
+    assert float(out.entropy) == pytest.approx(math.log(4) * float((out.prob.detach().numpy() * steps).sum()))
+    safe, _ = maze_routes(GuardedMazeDiscreteEnv())
+    assert float(outcomes(MODEL, route_logits(safe), masked=False).entropy) == pytest.approx(0.0, abs=1e-20)
+
+
+def test_an_entropy_bonus_pays_for_every_step() -> None:
+    """The bonus is the entropy summed over an episode's steps: a large one makes the policy time out more."""
+    uniform = route_shares(outcomes(MODEL, th.zeros(MODEL.max_steps, len(MODEL.cells), len(MOVES)), masked=False))
+    plain = ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=1, model=MODEL)
+    bonus = ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=1, model=MODEL, entropy_coef=10.0)
+    assert plain["timeout"].iloc[0] < uniform[2] - 0.01 < uniform[2] + 0.01 < bonus["timeout"].iloc[0]
+    # In the first update only: the second update is Return Capping's alone, from where the first left the policy.
+    first = ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=2, model=MODEL, entropy_coef=10.0,
+                   entropy_updates=1)  # fmt: skip
+    assert first.iloc[0].to_dict() == bonus.iloc[0].to_dict()
+    never = ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=2, model=MODEL, entropy_coef=10.0,
+                   entropy_updates=0)  # fmt: skip
+    assert never.equals(ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=2, model=MODEL))
+    assert not first.iloc[1:].equals(never.iloc[1:])
 
 
 def test_the_network_sees_the_envs_observations_before_the_guard() -> None:
