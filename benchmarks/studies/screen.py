@@ -53,8 +53,10 @@ _PAPER_MAZE_ROW = ("cap_eta:0.2", "cap_eta_down:None", "initial_cap:None", "targ
 #: The betting rows' callbacks with the exact CVaR of the current policy logged at every update
 #: (``sb3_cvar.callbacks.ExactCVaRCallback``: no sampling error, ~2% of an update's CPU), the entropy coefficient set
 #: to ``sharpen`` at env step ``at`` (the rows' own: -0.03 from 400k).
-def _betting_callbacks(at: int = 400_000, sharpen: float = -0.03, explore: float | None = None) -> str:
+def _betting_callbacks(at: int = 400_000, sharpen: float = -0.03, explore: float | None = None,
+                       later: dict[int, float] | None = None) -> str:  # fmt: skip
     steps = {at: sharpen} if explore is None else {0: explore, at: sharpen}  # ``explore``: the coefficient before
+    steps |= later or {}  # ``later``: further steps of the schedule
     schedule = {"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": steps}}
     return f"callback:{[schedule, {'sb3_cvar.callbacks.ExactCVaRCallback': {'every': 1, 'capped_optimum': True}}]!r}"
 
@@ -271,6 +273,17 @@ ARMS: dict[str, Arm] = by_name(*(
          ("batch_size:500", *_REFERENCE_UPDATE, _REFERENCE_NET), ()),
         ("ref_update_bs_500_explore_0.01", "ref_update_bs_500 with bs_500_explore_0.01's entropy bonus of 0.01 until "
          "600k", ("batch_size:500", *_REFERENCE_UPDATE, _REFERENCE_NET), (600_000, -0.03, 0.01)),
+        # The thirty-second session's: ref_update_bs_500_explore_0.01's greedy policies score more than its stochastic
+        # ones (seeds 0-4: 4.76 against 4.39 at p = 0.8, 21.67 against 21.10 at p = 0.88; the p = 0.88 target, mean
+        # >= 21.5 and every seed >= 20.5, is met by the greedy ones). A penalty ten times the rows' -0.03 from 800k
+        # concentrates the policy on its best action while the learning rate is still a fifth of its start. The rule,
+        # written before its runs (seeds 10-12, both win probabilities; for the next session's choice, not a block):
+        # a candidate for the rows if its stochastic policies are within 0.1 of their greedy versions on average, and
+        # at p = 0.88 its mean is >= 21.5 with every seed >= 20.5, and at p = 0.8 its mean is at least the shipped
+        # row's block 1000 (4.21).
+        ("ref_update_bs_500_explore_0.01_sharpen_0.3", "ref_update_bs_500_explore_0.01 with the entropy penalty "
+         "0.3 from 800k: the stochastic policy made its greedy version before the end",
+         ("batch_size:500", *_REFERENCE_UPDATE, _REFERENCE_NET), (600_000, -0.03, 0.01, {800_000: -0.3})),
     )
 ))  # fmt: skip
 
