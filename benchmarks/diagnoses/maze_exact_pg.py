@@ -22,7 +22,9 @@ cap rule (:func:`sb3_cvar.common.capping.update_cap`, η 0.2, the cap at least �
 many updates as the row has (100k steps / 1,000 per update). Masked, moves into a wall are never taken (the logits
 of invalid moves are −∞), as in ``maskable_capped_ppo``'s row. With ``entropy_coef`` β the ascent is on
 ``E[min(R, C)] + β · E[Σ_t H(π(·|s_t))]``, the policy's entropy summed over an episode's steps (as PPO's entropy
-bonus is per step): does a policy kept spread find the guard-avoiding route?
+bonus is per step): does a policy kept spread find the guard-avoiding route? That bonus also pays for longer
+episodes, and the guard-avoiding route is the longer one (14 steps against 6); with ``entropy_steps`` only the first
+steps count, which an episode takes by either route.
 
     python -m benchmarks.diagnoses.maze_exact_pg --update-results     # writes results/maze_exact_pg.md
 """
@@ -64,30 +66,44 @@ ALPHA = 0.2
 MIN_CAP = -90.0
 CAP_ETA = 0.2
 UPDATES = 100
+#: The maze's horizon.
+MAX_STEPS = GuardedMazeDiscreteEnv().max_steps
 #: The entropy bonuses tried on the network (raw return units per nat and step; an episode's entropy is at most
 #: ln 4 = 1.39 per step): does keeping the policy spread carry the network past the guard route?
 ENTROPY_COEFS = (0.1, 0.3, 1.0)
-#: (masked, seed, β, updates) of the runs with the bonus in the first updates only, then Return Capping's objective
-#: alone.
-ENTROPY_ANNEALED = ((False, 0, 0.1, 20), (False, 0, 0.1, 50), (False, 1, 0.1, 20), (True, 0, 0.1, 20),
-                    (False, 0, 0.03, 20))  # fmt: skip
+#: (masked, seed, β, updates, steps) of the runs with the bonus in the first updates only, then Return Capping's
+#: objective alone; the last two count only the first 6 steps' entropy (the guard route's length, which the safe route
+#: also takes): a bonus that does not pay for longer episodes.
+ENTROPY_ANNEALED = ((False, 0, 0.1, 20, MAX_STEPS), (False, 0, 0.1, 50, MAX_STEPS), (False, 1, 0.1, 20, MAX_STEPS),
+                    (True, 0, 0.1, 20, MAX_STEPS), (False, 0, 0.03, 20, MAX_STEPS), (False, 0, 0.1, 20, 6),
+                    (False, 0, 0.03, 20, 6))  # fmt: skip
 #: The runs of ``--update-results``: (masked, Adam steps per update, learning rate, policy, seed, the cap it starts
 #: from, the entropy bonus β). Two start the network's cap where the safe route scores more than the guard route (0),
 #: and above the guard route's mean (16, as the continuous maze's rows). The exact ascent has no trust region (PPO's
 #: clipping keeps each of the rows' updates near its rollout's policy): two take steps a tenth the size. The last add
 #: an entropy bonus (for every update, the last element; or for the first ones).
-RUNS = tuple((*run, UPDATES) for run in (
+RUNS = tuple((*run, UPDATES, MAX_STEPS) for run in (
     (False, 20, 1e-2, "table", 0, MIN_CAP, 0.0), (True, 20, 1e-2, "table", 0, MIN_CAP, 0.0),
     (False, 20, 1e-3, "network", 0, MIN_CAP, 0.0), (True, 20, 1e-3, "network", 0, MIN_CAP, 0.0),
     (False, 20, 1e-3, "network", 1, MIN_CAP, 0.0), (False, 20, 1e-3, "network", 0, 0.0, 0.0),
     (False, 20, 1e-3, "network", 0, 16.0, 0.0), (False, 20, 1e-4, "network", 0, MIN_CAP, 0.0),
     (True, 20, 1e-4, "network", 0, MIN_CAP, 0.0),
     *((False, 20, 1e-3, "network", 0, MIN_CAP, beta) for beta in ENTROPY_COEFS),
-)) + tuple((masked, 20, 1e-3, "network", seed, MIN_CAP, beta, until)
-        for masked, seed, beta, until in ENTROPY_ANNEALED)  # fmt: skip
+)) + tuple((masked, 20, 1e-3, "network", seed, MIN_CAP, beta, until, steps)
+        for masked, seed, beta, until, steps in ENTROPY_ANNEALED)  # fmt: skip
 RESULTS_CSV = "maze_exact_pg.csv"
 ENV_ID = "CappedGuardedMazeDiscrete-v0"
-KEYS = ("masked", "steps_per_update", "learning_rate", "policy", "seed", "initial_cap", "entropy_coef", "entropy_updates")
+KEYS = (
+    "masked",
+    "steps_per_update",
+    "learning_rate",
+    "policy",
+    "seed",
+    "initial_cap",
+    "entropy_coef",
+    "entropy_updates",
+    "entropy_steps",
+)
 
 
 @dataclass(frozen=True)
@@ -168,8 +184,8 @@ class Outcomes:
     :param entries: Its number of guard entries, k.
     :param reached: Whether it reached the goal.
     :param guard_std: The noise's standard deviation per entry.
-    :param entropy: The expected sum over an episode's steps of the policy's entropy (nats) at the cells it visits
-        (a tensor, differentiable in the logits).
+    :param step_entropy: ``[max_steps]``: at each step t, the expected entropy (nats) of the policy at the cell an
+        episode is in, 0 for an episode that has ended (a tensor, differentiable in the logits).
     """
 
     prob: th.Tensor
@@ -177,7 +193,12 @@ class Outcomes:
     entries: np.ndarray
     reached: np.ndarray
     guard_std: float
-    entropy: th.Tensor
+    step_entropy: th.Tensor
+
+    @property
+    def entropy(self) -> th.Tensor:
+        """The expected sum of the policy's entropy over an episode's steps."""
+        return self.step_entropy.sum()
 
     @property
     def scale(self) -> np.ndarray:
@@ -196,7 +217,7 @@ def outcomes(model: MazeModel, logits: th.Tensor, masked: bool) -> Outcomes:
     """
     mass = th.zeros(len(model.cells), model.max_steps + 1, dtype=th.float64)  # [cell, k], the running episodes
     mass[model.start, 0] = 1.0
-    probs, entropy = [], th.zeros((), dtype=th.float64)
+    probs, entropy = [], []
     for t in range(model.max_steps):
         step_logits = logits[t].double()
         if masked:
@@ -205,13 +226,13 @@ def outcomes(model: MazeModel, logits: th.Tensor, masked: bool) -> Outcomes:
         log_policy = th.log_softmax(step_logits, dim=-1)
         if masked:  # 0 · log 0 is 0; the masked fill also keeps the gradient of the −∞ entries at 0, not NaN
             log_policy = log_policy.masked_fill(~model.valid, 0.0)
-        entropy = entropy - (mass.sum(dim=1) * (policy * log_policy).sum(dim=1)).sum()
+        entropy.append(-(mass.sum(dim=1) * (policy * log_policy).sum(dim=1)).sum())
         flow = (mass[:, None, :] * policy[:, :, None]).reshape(-1, mass.shape[1])  # [move, k]
         probs.append(model.to_goal @ flow)  # reached at step t + 1, per k
         entered = model.enter @ flow
         mass = model.stay @ flow + th.cat([th.zeros_like(entered[:, :1]), entered[:, :-1]], dim=1)
     probs.append(mass.sum(dim=0))  # timed out
-    return Outcomes(th.cat(probs), model.base, model.entries, model.reached, model.guard_std, entropy)
+    return Outcomes(th.cat(probs), model.base, model.entries, model.reached, model.guard_std, th.stack(entropy))
 
 
 def _shortfall(level: float, base: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -311,7 +332,7 @@ class NetworkLogits(nn.Module):
 def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: int = UPDATES,
            model: MazeModel | None = None, policy: str = "table", seed: int = 0,
            initial_cap: float = MIN_CAP, entropy_coef: float = 0.0,
-           entropy_updates: int | None = None) -> pd.DataFrame:  # fmt: skip
+           entropy_updates: int | None = None, entropy_steps: int | None = None) -> pd.DataFrame:  # fmt: skip
     """
     Return Capping with exact gradients from a uniform table (or the rows' network) and the cap at the minimum cap.
 
@@ -327,6 +348,9 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
     :param entropy_coef: β of an entropy bonus: the ascent is on ``E[min(R, C)] + β · E[Σ_t H(π(·|s_t))]`` (raw
         return units per nat; 0: Return Capping's objective alone).
     :param entropy_updates: The bonus is in the first this many updates, then off (``None``: in all of them).
+    :param entropy_steps: The bonus counts the entropy of an episode's first this many steps only (``None``: of all
+        of them). A bonus on every step pays for longer episodes; one on the first steps, which every episode that
+        reaches the goal by either route takes, does not.
     :return: One row per update (after its policy steps and before its cap update): the cap, the exact VaR and CVaR
         of the policy, ``E[min(R, C)]`` and the route shares.
     """
@@ -347,7 +371,7 @@ def ascend(masked: bool, steps_per_update: int, learning_rate: float, updates: i
         for _ in range(steps_per_update):
             optimiser.zero_grad()
             out = outcomes(model, logits_of(), masked)
-            (-(capped_objective(out, cap) + beta * out.entropy)).backward()
+            (-(capped_objective(out, cap) + beta * out.step_entropy[:entropy_steps].sum())).backward()
             optimiser.step()
         with th.no_grad():
             out = outcomes(model, logits_of(), masked)
@@ -372,20 +396,22 @@ def _report(frame: pd.DataFrame) -> str:
         "of reaching the goal without entering the guard, through it, and of timing out; *peak guard*: the largest "
         "guard share over the run and the update it was reached at. The optimum is −4 (the guard-avoiding route; "
         "the 6-step route through the guard has a CVaR_0.2 of about −38). *Entropy β*: the ascent is on "
-        "E[min(R, C)] + β · E[Σ_t H(π(·|s_t))] (raw return units per nat and step).",
+        "E[min(R, C)] + β · E[Σ_t H(π(·|s_t))] (raw return units per nat and step), the sum over the first steps only "
+        "where the row says so.",
         "",
         "| masked | policy (seed) | Adam steps per update | learning rate | update | cap | exact VaR | exact CVaR | "
         "safe | guard | timeout | peak guard |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, run in frame.groupby(list(KEYS), sort=False):
-        masked, steps, lr, policy, seed, initial_cap, entropy_coef, entropy_updates = key
+        masked, steps, lr, policy, seed, initial_cap, entropy_coef, entropy_updates, entropy_steps = key
         run = run.sort_values("update")
         peak = run.loc[run["guard"].idxmax()]
         shown = f"{policy}" if policy == "table" else f"{policy} ({seed})"
         shown += "" if initial_cap == MIN_CAP else f", cap from {initial_cap:g}"
         shown += f", entropy β {entropy_coef:g}" if entropy_coef else ""
         shown += f" for {entropy_updates} updates" if entropy_coef and entropy_updates < len(run) else ""
+        shown += f", on the first {entropy_steps} steps" if entropy_coef and entropy_steps < MAX_STEPS else ""
         for update in (1, 2, 5, 10, 20, 50, len(run)):
             if update > len(run):
                 continue
@@ -418,8 +444,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for key in RUNS:
         if key in done:
             continue
-        masked, steps, lr, policy, seed, initial_cap, entropy_coef, entropy_updates = key
-        run = ascend(masked, steps, lr, args.updates, model, policy, seed, initial_cap, entropy_coef, entropy_updates)
+        masked, steps, lr, policy, seed, initial_cap, entropy_coef, entropy_updates, entropy_steps = key
+        run = ascend(masked, steps, lr, args.updates, model, policy, seed, initial_cap, entropy_coef, entropy_updates,
+                     entropy_steps)  # fmt: skip
         run = pd.concat([pd.DataFrame([dict(zip(KEYS, key, strict=True))] * len(run)), run], axis=1)
         frame = run if frame.empty else pd.concat([frame, run], ignore_index=True)
         print(run.iloc[-1].to_dict(), file=sys.stderr, flush=True)

@@ -127,9 +127,9 @@ def test_ascend_applies_the_cap_rule_to_the_exact_var_and_is_reported() -> None:
     for before, after in itertools.pairwise(frame.itertuples()):
         assert after.cap == pytest.approx(update_cap(before.cap, before.var, CAP_ETA, MIN_CAP))
     assert (frame[["safe", "guard", "timeout"]].sum(axis=1)).to_numpy() == pytest.approx(np.ones(3))
-    for column, value in (("entropy_updates", 3), ("entropy_coef", 0.0), ("initial_cap", MIN_CAP), ("seed", 0),
-                          ("policy", "table"), ("learning_rate", 1e-2), ("steps_per_update", 1),
-                          ("masked", True)):  # fmt: skip
+    for column, value in (("entropy_steps", 100), ("entropy_updates", 3), ("entropy_coef", 0.0),
+                          ("initial_cap", MIN_CAP), ("seed", 0), ("policy", "table"), ("learning_rate", 1e-2),
+                          ("steps_per_update", 1), ("masked", True)):  # fmt: skip
         frame.insert(0, column, value)
     report = _report(frame)
     last = frame.iloc[-1]
@@ -143,6 +143,9 @@ def test_the_entropy_is_the_expected_number_of_decisions_times_ln4_under_a_unifo
     k_max = MODEL.max_steps + 1
     steps = np.where(out.reached, np.arange(out.base.size) // k_max + 1, MODEL.max_steps)
     assert float(out.entropy) == pytest.approx(math.log(4) * float((out.prob.detach().numpy() * steps).sum()))
+    # Step t's entropy is ln 4 times the probability that the episode is still running at t.
+    running = [float(out.prob.detach().numpy()[steps > t].sum()) for t in range(MODEL.max_steps)]
+    assert out.step_entropy.detach().numpy() == pytest.approx(math.log(4) * np.array(running))
     safe, _ = maze_routes(GuardedMazeDiscreteEnv())
     assert float(outcomes(MODEL, route_logits(safe), masked=False).entropy) == pytest.approx(0.0, abs=1e-20)
 
@@ -161,6 +164,13 @@ def test_an_entropy_bonus_pays_for_every_step() -> None:
                    entropy_updates=0)  # fmt: skip
     assert never.equals(ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=2, model=MODEL))
     assert not first.iloc[1:].equals(never.iloc[1:])
+    # On the first steps only: a bonus on none of them is no bonus; on the first 6, not the same as on all.
+    none = ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=1, model=MODEL, entropy_coef=10.0,
+                  entropy_steps=0)  # fmt: skip
+    assert none.equals(plain)
+    six = ascend(masked=False, steps_per_update=5, learning_rate=1e-2, updates=1, model=MODEL, entropy_coef=10.0,
+                 entropy_steps=6)  # fmt: skip
+    assert six["timeout"].iloc[0] < bonus["timeout"].iloc[0] - 0.01
 
 
 def test_the_network_sees_the_envs_observations_before_the_guard() -> None:
