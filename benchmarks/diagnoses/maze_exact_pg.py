@@ -72,11 +72,11 @@ MAX_STEPS = GuardedMazeDiscreteEnv().max_steps
 #: ln 4 = 1.39 per step): does keeping the policy spread carry the network past the guard route?
 ENTROPY_COEFS = (0.1, 0.3, 1.0)
 #: (masked, seed, β, updates, steps) of the runs with the bonus in the first updates only, then Return Capping's
-#: objective alone; the last two count only the first 6 steps' entropy (the guard route's length, which the safe route
+#: objective alone; the last four count only the first 6 steps' entropy (the guard route's length, which the safe route
 #: also takes): a bonus that does not pay for longer episodes.
 ENTROPY_ANNEALED = ((False, 0, 0.1, 20, MAX_STEPS), (False, 0, 0.1, 50, MAX_STEPS), (False, 1, 0.1, 20, MAX_STEPS),
                     (True, 0, 0.1, 20, MAX_STEPS), (False, 0, 0.03, 20, MAX_STEPS), (False, 0, 0.1, 20, 6),
-                    (False, 0, 0.03, 20, 6))  # fmt: skip
+                    (False, 0, 0.03, 20, 6), (False, 1, 0.1, 20, 6), (True, 0, 0.1, 20, 6))  # fmt: skip
 #: The runs of ``--update-results``: (masked, Adam steps per update, learning rate, policy, seed, the cap it starts
 #: from, the entropy bonus β). Two start the network's cap where the safe route scores more than the guard route (0),
 #: and above the guard route's mean (16, as the continuous maze's rows). The exact ascent has no trust region (PPO's

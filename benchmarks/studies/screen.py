@@ -242,6 +242,15 @@ ARMS: dict[str, Arm] = by_name(*(
           "row's 1e-5: the exact ascent's annealed bonus", (f"ent_coef:{coef}", "callback:[{'sb3_cvar.callbacks."
           "EntropyCoefficientSchedule': {'schedule': {20000: 1e-05}}}]"), row="discrete_maze")
       for coef in ("0.03", "0.1")),
+    # Also the thirty-second session's, after both stopped (0/2 each): in the exact ascent a bonus on only the first 6
+    # steps (one that does not pay for longer episodes) at beta 0.1 lets the network leave the guard route while the
+    # cap climbs from -38 to -16, with the bonus still on (maze_exact_pg.md). In the sampled runs the cap was still
+    # at -43 to -47 when the 20k-step bonus ended. The bonus until 50k (half of training, as ent_0.01_to_50k_nomask,
+    # 5/10, with a tenth of the coefficient). The rule, written before its runs: on seeds 370-379 the row takes it if
+    # at least 9 end within 10% of -4 (then block 2000 of discrete_maze); it stops once 9/10 is out of reach.
+    Arm("ent_0.1_to_50k_nomask", "an entropy bonus of 0.1 for the first 50k steps, then the row's 1e-5: the bonus "
+        "still on while the cap climbs past the guard route's VaR", ("ent_coef:0.1", "callback:[{'sb3_cvar.callbacks."
+        "EntropyCoefficientSchedule': {'schedule': {50000: 1e-05}}}]"), row="discrete_maze"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
