@@ -251,6 +251,16 @@ ARMS: dict[str, Arm] = by_name(*(
     Arm("ent_0.1_to_50k_nomask", "an entropy bonus of 0.1 for the first 50k steps, then the row's 1e-5: the bonus "
         "still on while the cap climbs past the guard route's VaR", ("ent_coef:0.1", "callback:[{'sb3_cvar.callbacks."
         "EntropyCoefficientSchedule': {'schedule': {50000: 1e-05}}}]"), row="discrete_maze"),
+    # The thirty-third session's (issue 41): the unmasked row (cap from 16, Adam eps 1e-5) is 10/10 on both guards'
+    # blocks 3000 and misses the reference guard's mean by 0.10 (-8.10; -8.02 on seeds 10-19). Its guard-avoiding runs
+    # reach -6 to -9 by 300k steps and then drift by several units (block 3000: seed 3002 from -5.8 to -12.0, 3004
+    # from -7.6 to -11.6) at the constant 1e-3: RL Zoo's lin_1e-3, as the betting rows and lr_linear_maze_reference
+    # (the masked row before its restart: its eight guard-avoiding runs at -6.45). Both guards share the YAML row. The
+    # rule, written before its runs: the shared row takes it (then blocks 4000 of maze_reference_guard and
+    # maze_paper_guard) if seeds 20-25 of the reference guard are all guard-avoiding with a mean of at least -7.0; it
+    # stops once that is out of reach (no return on this maze is above -4).
+    Arm("lr_linear_ic_16_reference", "the unmasked row with its learning rate decayed linearly from 1e-3 to 0: "
+        "against the guard-avoiding runs' late drift", _LR_LINEAR, row="maze_reference_guard"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
