@@ -231,7 +231,7 @@ def test_masked_return_capping_maze_row_is_the_papers_with_the_reference_update(
     row = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
     unmasked = dict(yaml_rows("capped_ppo")["CappedGuardedMaze-v0"])
     # The one difference: the unmasked row took SB3's Adam eps 1e-5 in session 28 (screened unmasked only); the masked
-    # row keeps PyTorch's 1e-8 until a screen of its own decides.
+    # row keeps PyTorch's 1e-8 (its own screen, eps_ic_16_paper_masked, stopped in session 32: 5/6, mean -11.67).
     assert unmasked["policy_kwargs"].endswith("optimizer_kwargs=dict(fused=True, eps=1e-5))")
     unmasked["policy_kwargs"] = unmasked["policy_kwargs"].replace(", eps=1e-5))", "))")
     assert "callback" not in config and "callback" not in row and row == unmasked
