@@ -261,6 +261,12 @@ ARMS: dict[str, Arm] = by_name(*(
     # stops once that is out of reach (no return on this maze is above -4).
     Arm("lr_linear_ic_16_reference", "the unmasked row with its learning rate decayed linearly from 1e-3 to 0: "
         "against the guard-avoiding runs' late drift", _LR_LINEAR, row="maze_reference_guard"),
+    # Also the thirty-third session's, for the next (written, not run): the same decay on the masked row (its block
+    # 3000: 9/10, mean -11.66 against -8; its guard-avoiding runs at -6 to -12). The rule, written before its runs: the
+    # masked row takes it (then blocks of both masked guards, which share the row) if the paper guard's seeds 20-29
+    # give at least 9 of 10 guard-avoiding runs and a mean of at least -8; it stops once either is out of reach.
+    Arm("lr_linear_ic_16_paper_masked", "the masked row with its learning rate decayed linearly from 1e-3 to 0, as "
+        "the unmasked row took it", _LR_LINEAR, row="maze_paper_guard_masked"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
