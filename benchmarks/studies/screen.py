@@ -57,8 +57,18 @@ def _betting_callbacks(at: int = 400_000, sharpen: float = -0.03, explore: float
                        later: dict[int, float] | None = None) -> str:  # fmt: skip
     steps = {at: sharpen} if explore is None else {0: explore, at: sharpen}  # ``explore``: the coefficient before
     steps |= later or {}  # ``later``: further steps of the schedule
-    schedule = {"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": steps}}
-    return f"callback:{[schedule, {'sb3_cvar.callbacks.ExactCVaRCallback': {'every': 1, 'capped_optimum': True}}]!r}"
+    exact = {"sb3_cvar.callbacks.ExactCVaRCallback": {"every": 1, "capped_optimum": True}}
+    return f"callback:{[_entropy_schedule(steps), exact]!r}"
+
+
+def _entropy_schedule(steps: dict[int, float]) -> dict:
+    """The ``callback:`` entry of ``sb3_cvar.callbacks.EntropyCoefficientSchedule`` with ``{env step: coefficient}``."""
+    return {"sb3_cvar.callbacks.EntropyCoefficientSchedule": {"schedule": steps}}
+
+
+def _entropy_until(steps: int) -> str:
+    """The ``callback:`` item that sets the entropy coefficient back to the rows' 1e-5 at env step ``steps``."""
+    return f"callback:{[_entropy_schedule({steps: 1e-05})]!r}"
 
 
 #: The learning rate decayed linearly from 1e-3 to 0 (RL Zoo's ``lin_`` schedule).
@@ -101,8 +111,7 @@ ARMS: dict[str, Arm] = by_name(*(
     Arm("ent_0.01_nomask", "an entropy bonus of 0.01 (the row's 1e-5): keeps the 14-step route "
         "sampled while the cap is still low", ("ent_coef:0.01",), row="discrete_maze"),
     Arm("ent_0.01_to_50k_nomask", "ent_0.01_nomask for the first half of training, then the row's "
-        "1e-5", ("ent_coef:0.01", "callback:[{'sb3_cvar.callbacks.EntropyCoefficientSchedule': {'schedule': "
-                 "{50000: 1e-05}}}]"), row="discrete_maze"),
+        "1e-5", ("ent_coef:0.01", _entropy_until(50_000)), row="discrete_maze"),
     # The sixteenth session's: twice the episodes per update (the same 100k steps, half the updates); stopped after
     # seeds 320-324 in the seventeenth (study_findings.md).
     Arm("n_envs_8_nomask", "8 env copies (the row's 4): each update's VaR and gradient over twice the "
@@ -239,8 +248,7 @@ ARMS: dict[str, Arm] = by_name(*(
     # arm with more runs within 10% of -4 if it has at least 9 (a tie: the smaller coefficient), then block 2000 of
     # discrete_maze; each arm stops once 9/10 is out of reach.
     *(Arm(f"ent_{coef}_to_20k_nomask", f"an entropy bonus of {coef} for the first 20k steps (20 updates), then the "
-          "row's 1e-5: the exact ascent's annealed bonus", (f"ent_coef:{coef}", "callback:[{'sb3_cvar.callbacks."
-          "EntropyCoefficientSchedule': {'schedule': {20000: 1e-05}}}]"), row="discrete_maze")
+          "row's 1e-5: the exact ascent's annealed bonus", (f"ent_coef:{coef}", _entropy_until(20_000)), row="discrete_maze")
       for coef in ("0.03", "0.1")),
     # Also the thirty-second session's, after both stopped (0/2 each): in the exact ascent a bonus on only the first 6
     # steps (one that does not pay for longer episodes) at beta 0.1 lets the network leave the guard route while the
@@ -249,8 +257,8 @@ ARMS: dict[str, Arm] = by_name(*(
     # 5/10, with a tenth of the coefficient). The rule, written before its runs: on seeds 370-379 the row takes it if
     # at least 9 end within 10% of -4 (then block 2000 of discrete_maze); it stops once 9/10 is out of reach.
     Arm("ent_0.1_to_50k_nomask", "an entropy bonus of 0.1 for the first 50k steps, then the row's 1e-5: the bonus "
-        "still on while the cap climbs past the guard route's VaR", ("ent_coef:0.1", "callback:[{'sb3_cvar.callbacks."
-        "EntropyCoefficientSchedule': {'schedule': {50000: 1e-05}}}]"), row="discrete_maze"),
+        "still on while the cap climbs past the guard route's VaR", ("ent_coef:0.1", _entropy_until(50_000)),
+        row="discrete_maze"),
     # The thirty-third session's (issue 41): the unmasked row (cap from 16, Adam eps 1e-5) is 10/10 on both guards'
     # blocks 3000 and misses the reference guard's mean by 0.10 (-8.10; -8.02 on seeds 10-19). Its guard-avoiding runs
     # reach -6 to -9 by 300k steps and then drift by several units (block 3000: seed 3002 from -5.8 to -12.0, 3004
