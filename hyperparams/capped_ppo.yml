@@ -71,9 +71,9 @@ CappedGuardedMaze-v0:
   policy: "MlpPolicy"
   gamma: 0.99
   gae_lambda: 0.95
-  # The paper's constant 1e-3, here decayed linearly to 0 (RL Zoo's lin_): the guard-avoiding runs no longer drift
-  # late by several units (screen lr_linear_ic_16_reference; results: benchmarks/RESULTS.md).
-  learning_rate: lin_1e-3
+  # The paper's constant rate. Decayed linearly to 0 (lin_1e-3) it passed a screen and missed on blocks 4000 (both
+  # guards), so it was taken out again (results: benchmarks/RESULTS.md).
+  learning_rate: !!float 1e-3
   clip_range: 0.2
   ent_coef: !!float 1e-5
   max_grad_norm: 1.0

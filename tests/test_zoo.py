@@ -230,13 +230,10 @@ def test_masked_return_capping_maze_row_is_the_papers_with_the_reference_update(
         config = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
     row = yaml_rows("maskable_capped_ppo")["CappedGuardedMaze-v0"]
     unmasked = dict(yaml_rows("capped_ppo")["CappedGuardedMaze-v0"])
-    # The two differences, both screened unmasked only: the unmasked row took SB3's Adam eps 1e-5 in session 28 (the
-    # masked row keeps PyTorch's 1e-8: its own screen, eps_ic_16_paper_masked, stopped in session 32 at 5/6, mean
-    # -11.67) and the learning rate decayed linearly from 1e-3 in session 33 (screen lr_linear_ic_16_reference).
+    # The one difference: the unmasked row took SB3's Adam eps 1e-5 in session 28 (screened unmasked only); the masked
+    # row keeps PyTorch's 1e-8 (its own screen, eps_ic_16_paper_masked, stopped in session 32: 5/6, mean -11.67).
     assert unmasked["policy_kwargs"].endswith("optimizer_kwargs=dict(fused=True, eps=1e-5))")
     unmasked["policy_kwargs"] = unmasked["policy_kwargs"].replace(", eps=1e-5))", "))")
-    assert unmasked["learning_rate"] == "lin_1e-3" and row["learning_rate"] == 1e-3
-    unmasked["learning_rate"] = row["learning_rate"]
     assert "callback" not in config and "callback" not in row and row == unmasked
     model = MaskableCappedPPO.load(run_dir / "CappedGuardedMaze-v0.zip", device="cpu")
     assert model.training_options == TrainingOptions(**row["training_options"])
