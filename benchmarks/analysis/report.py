@@ -188,6 +188,11 @@ def write_results_md(
     if anchor.is_file():  # python -m benchmarks.anchor collect: the paper's code beside ours, same row, same seeds
         body = [f"#{line}" if line.startswith("## ") else line for line in anchor.read_text().splitlines()[1:]]
         lines += ["", *_selection("the anchor, the paper's code and ours on the continuous maze"), *_after_blank(body)]
+    screens = path.parent / "results" / "screens.md"
+    if screens.is_file():  # python -m benchmarks.studies.screen collect: every arm tried on each row, with its seeds
+        body = [f"#{line}" if line.startswith("## ") else line for line in screens.read_text().splitlines()[1:]]
+        body = [line for line in body if not line.startswith("<!--")]
+        lines += ["", *_selection("every screen, by evaluation row"), *_after_blank(_after_blank(body))]
     lines += [
         "",
         *_selection("final CVaR per (env, algorithm, minimum cap)", note=False),

@@ -210,6 +210,20 @@ class SeedStats:
         return " ".join(f"{value:.{digits}f}" for value in self.values)
 
 
+def seed_ranges(seeds: Sequence[int]) -> str:
+    """
+    :param seeds: Seeds, in any order (repeats allowed).
+    :return: The seeds as runs of consecutive integers, e.g. ``"10-15, 20, 22-23"`` (``""`` for none).
+    """
+    spans: list[list[int]] = []
+    for seed in sorted(set(int(s) for s in seeds)):
+        if spans and seed == spans[-1][1] + 1:
+            spans[-1][1] = seed
+        else:
+            spans.append([seed, seed])
+    return ", ".join(str(lo) if lo == hi else f"{lo}-{hi}" for lo, hi in spans)
+
+
 def over_seeds(runs: pd.DataFrame, value: str, success: str | None = None) -> SeedStats:
     """
     The statistics of one line over its seeds, whatever the source of its per-run rows: a block's runs

@@ -91,3 +91,27 @@ def test_a_betting_screen_records_the_exact_cvar_of_each_run_and_of_each_update(
     assert list(summary["exact_cvar_greedy"]) == [5.0, 5.0] and list(summary["last10_batch_cvar"]) == [1.0, 2.0]
     assert list(curve["exact_cvar"].iloc[:2]) == [-14.8, -13.8] and list(curve["capped_optimum"].iloc[:2]) == [0.0, 1.5]
     assert curve["exact_cvar"].iloc[2:].isna().all() and list(curve["cap"].iloc[:2]) == [0.0, 0.0]
+
+
+def test_the_screens_record_lists_each_rows_arms_with_their_seeds_and_counts() -> None:
+    summary = pd.concat([_screens("eta_0.05_nomask", [310, 311, 312, 315], -4.0),
+                         _screens("lr_3e-4_nomask", [311], -40.0),
+                         _screens("ff_eps_nomask", [300, 301], -4.2)])  # fmt: skip
+    summary.loc[summary["seed"] == 312, ["last10_batch_cvar", "success"]] = (-40.0, False)
+    stage = _screens("cvar_ppo_50k_nomask", [340], -100.0).assign(algo="cvar_ppo")  # a first stage: left out
+    text = screen.screens_markdown(pd.concat([summary, stage]))
+    lines = [line for line in text.splitlines() if line.startswith("| `")]
+    # The arms in the order they were written (ff_eps before eta_0.05 before lr_3e-4), not the CSV's.
+    assert [line.split("|")[1].strip() for line in lines] == ["`ff_eps_nomask`", "`eta_0.05_nomask`",
+                                                              "`lr_3e-4_nomask`"]  # fmt: skip
+    cells = [cell.strip() for cell in lines[1].strip("|").split("|")]
+    assert cells[2:] == ["310-312, 315", "3/4", "-13.00", "-4.00 -4.00 -40.00 -4.00"]
+    assert "## `discrete_maze` (CappedGuardedMazeDiscrete-v0, `capped_ppo`)" in text
+    assert "cvar_ppo_50k" not in text and "## `discrete_maze_masked`" not in text
+
+
+def test_seed_ranges_join_consecutive_seeds() -> None:
+    from benchmarks.analysis.summary import seed_ranges
+
+    assert seed_ranges([22, 10, 11, 12, 20, 23, 11]) == "10-12, 20, 22-23"
+    assert seed_ranges([5]) == "5" and seed_ranges([]) == ""
