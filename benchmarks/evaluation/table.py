@@ -15,53 +15,70 @@ import pandas as pd
 from benchmarks.analysis.summary import over_seeds
 from benchmarks.evaluation.rows import FIGURE_LINE, ROWS
 
-__all__ = ["format_mean", "headline_markdown", "summarise"]
+__all__ = ["format_mean", "headline_markdown", "history_markdown", "summarise"]
 
 
-def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict]) -> pd.DataFrame:
+def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict], every_block: bool = False) -> pd.DataFrame:
     """
     The headline table: per row, its latest block's success fraction (Wilson 95%), mean (t 95%), per-seed values,
     whether the target is met, and every block the row has used.
 
     :param evaluation: :func:`collect`'s per-run table.
     :param manifest: The started blocks.
+    :param every_block: One line per block of each row (in the order they were started), each judged against the
+        row's target as it stands, instead of the latest block only (``results/evaluation.md``'s record of every
+        block).
     """
-    out = []
-    for name, row in ROWS.items():
-        blocks = [entry["block"] for entry in manifest if entry["row"] == name]
-        if not blocks:
-            continue
-        latest = evaluation[(evaluation["row"] == name) & (evaluation["block"] == blocks[-1])]
-        done = latest[latest["status"] == "done"]
-        line = over_seeds(done, "last10_batch_cvar", success="success")
-        successes, n, mean, half = line.successes, line.n, line.mean, line.ci95
-        low, high = line.wilson
-        met = n == len(latest) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
-        if row.min_mean is not None:
-            met = met and mean >= row.min_mean
-        met = met and _exact_target_met(done, row.exact_min_seed, row.exact_min_mean)
-        verdict = ("yes" if met else "no") if n == len(latest) else "(block unfinished)"
-        if row.target == FIGURE_LINE and n == len(latest):
-            verdict = "n/a (a figure's line)"
-        out.append({
-            "row": name, "env": row.env, "algo": row.algo, "variant": row.run(0).variant, "block": blocks[-1],
-            "runs_done": f"{n}/{len(latest)}", "criterion": row.criterion, "successes": successes, "n": n,
-            "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
-            "mean_ci95": half, "per_seed": line.per_seed(), "target": row.target,
-            "target_met": verdict,
-            "exact_final_mean": _mean_of(done, "exact_cvar_final"),
-            "exact_greedy_mean": _mean_of(done, "exact_cvar_greedy"),
-            "exact_best_model_mean": _mean_of(done, "exact_cvar_best_model"),
-            "blocks_used": " ".join(str(block) for block in blocks),
-        })  # fmt: skip
+    out, latest = [], {}
+    for name in ROWS:
+        entries = [entry for entry in manifest if entry["row"] == name]
+        blocks = [entry["block"] for entry in entries]
+        for entry in entries if every_block else entries[-1:]:
+            runs = evaluation[(evaluation["row"] == name) & (evaluation["block"] == entry["block"])]
+            out.append({**_block_line(name, entry["block"], runs, blocks), "yaml_hash": entry.get("yaml_hash", "")})
+        if blocks:
+            latest[name] = out[-1]
     # A target on another row's mean: that row's own latest block, once it is finished.
-    finished = {r["row"]: r["mean"] for r in out if r["target_met"] != "(block unfinished)"}
+    finished = {name: r["mean"] for name, r in latest.items() if r["target_met"] != "(block unfinished)"}
     for r in out:
         other = ROWS[r["row"]].above_row
         if other is not None and r["target_met"] == "yes":
             r["target_met"] = f"(no finished block of {other})" if other not in finished else (
                 "yes" if r["mean"] > finished[other] else "no")  # fmt: skip
     return pd.DataFrame(out)
+
+
+def _block_line(name: str, block: int, runs: pd.DataFrame, blocks: Sequence[int]) -> dict:
+    """
+    :param name: The row's name (:data:`ROWS`).
+    :param block: The block.
+    :param runs: The block's runs (finished or not).
+    :param blocks: Every block the row has had.
+    :return: :func:`summarise`'s line of the block (before the comparison with another row's mean).
+    """
+    row = ROWS[name]
+    done = runs[runs["status"] == "done"]
+    line = over_seeds(done, "last10_batch_cvar", success="success")
+    successes, n, mean, half = line.successes, line.n, line.mean, line.ci95
+    low, high = line.wilson
+    met = n == len(runs) and n > 0 and successes >= math.ceil(row.min_fraction * n - 1e-9)
+    if row.min_mean is not None:
+        met = met and mean >= row.min_mean
+    met = met and _exact_target_met(done, row.exact_min_seed, row.exact_min_mean)
+    verdict = ("yes" if met else "no") if n == len(runs) else "(block unfinished)"
+    if row.target == FIGURE_LINE and n == len(runs):
+        verdict = "n/a (a figure's line)"
+    return {
+        "row": name, "env": row.env, "algo": row.algo, "variant": row.run(0).variant, "block": block,
+        "runs_done": f"{n}/{len(runs)}", "criterion": row.criterion, "successes": successes, "n": n,
+        "fraction": successes / n if n else math.nan, "wilson_low": low, "wilson_high": high, "mean": mean,
+        "mean_ci95": half, "per_seed": line.per_seed(), "target": row.target,
+        "target_met": verdict,
+        "exact_final_mean": _mean_of(done, "exact_cvar_final"),
+        "exact_greedy_mean": _mean_of(done, "exact_cvar_greedy"),
+        "exact_best_model_mean": _mean_of(done, "exact_cvar_best_model"),
+        "blocks_used": " ".join(str(b) for b in blocks),
+    }  # fmt: skip
 
 
 def _exact_target_met(runs: pd.DataFrame, min_seed: float | None, min_mean: float | None) -> bool:
@@ -127,4 +144,32 @@ def headline_markdown(table: pd.DataFrame) -> list[str]:
             f"{r.successes}/{r.n} | {interval} | {mean} | {r.per_seed} | {exact} | {r.target} | {r.target_met} | "
             f"{r.blocks_used} |"
         )
+    return lines
+
+
+def history_markdown(history: pd.DataFrame) -> list[str]:
+    """
+    Every block of every row with a target, as Markdown lines (``results/evaluation.md``): the record of what each
+    row's settings gave on its fresh seeds, the headline's earlier blocks included.
+
+    :param history: :func:`summarise`'s table with ``every_block=True``.
+    """
+    lines = [
+        "## Every block of every row with a target",
+        "",
+        "One line per block, in the order the blocks were started; *YAML row*: the hash of the row's YAML entry the",
+        "block ran (`blocks.json`; equal hashes, equal settings). Each block is judged against the row's target as it",
+        "stands now.",
+        "",
+        "| row | block | YAML row | seeds meeting it | mean | per seed | exact final / greedy / best model | met |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in history.itertuples():
+        if r.target == FIGURE_LINE:
+            continue
+        greedy = f"{r.exact_greedy_mean:.2f}" if math.isfinite(r.exact_greedy_mean) else "—"
+        exact = (f"{r.exact_final_mean:.2f} / {greedy} / {r.exact_best_model_mean:.2f}"
+                 if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
+        lines.append(f"| {r.row} | {r.block} ({r.runs_done} done) | `{r.yaml_hash}` | {r.successes}/{r.n} | "
+                     f"{format_mean(r.mean, r.mean_ci95)} | {r.per_seed} | {exact} | {r.target_met} |")  # fmt: skip
     return lines

@@ -103,6 +103,27 @@ def test_headline_uses_the_latest_block_and_the_rows_target() -> None:
     assert summary.target_met[0] == "(block unfinished)" and summary.runs_done[0] == "9/10"
 
 
+def test_every_block_of_a_row_is_judged_and_listed() -> None:
+    manifest = [{"row": "discrete_maze_masked", "block": 1000, "yaml_hash": "aaa"},
+                {"row": "discrete_maze_masked", "block": 2000, "yaml_hash": "bbb"},
+                {"row": "discrete_maze_masked_ppo", "block": 1000, "yaml_hash": "ccc"}]  # fmt: skip
+    runs = pd.concat([_evaluation("discrete_maze_masked", [-40.0] * 10),
+                      _evaluation("discrete_maze_masked", [-4.0] * 9 + [-38.0], block=2000),
+                      _evaluation("discrete_maze_masked_ppo", [-38.0] * 5)])  # fmt: skip
+    history = evaluation_table.summarise(runs, manifest, every_block=True)
+    assert list(zip(history.row, history.block, history.successes, history.target_met, strict=True)) == [
+        ("discrete_maze_masked", 1000, 0, "no"), ("discrete_maze_masked", 2000, 9, "yes"),
+        ("discrete_maze_masked_ppo", 1000, 0, "n/a (a figure's line)")]  # fmt: skip
+    # The latest-block table is the history's last line of each row.
+    latest = evaluation_table.summarise(runs, manifest)
+    assert latest.drop(columns="yaml_hash").equals(history.iloc[[1, 2]].reset_index(drop=True).drop(columns="yaml_hash"))
+    lines = evaluation_table.history_markdown(history)
+    body = [line for line in lines if line.startswith("| discrete")]  # a figure's line is left out
+    assert body == ["| discrete_maze_masked | 1000 (10/10 done) | `aaa` | 0/10 | -40.00 ± 0.00 | " + " ".join(
+        ["-40.00"] * 10) + " |  | no |", "| discrete_maze_masked | 2000 (10/10 done) | `bbb` | 9/10 | -7.40 ± 7.69 | "
+        + " ".join(["-4.00"] * 9 + ["-38.00"]) + " |  | yes |"]  # fmt: skip
+
+
 def test_a_mean_target_is_checked_beside_the_fraction() -> None:
     manifest = [{"row": "betting_088", "block": 1000}]
     exact = {"exact_cvar_final": 22.0}  # the exact target met, so that only the batch target decides
