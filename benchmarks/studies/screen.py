@@ -275,6 +275,20 @@ ARMS: dict[str, Arm] = by_name(*(
     # give at least 9 of 10 guard-avoiding runs and a mean of at least -8; it stops once either is out of reach.
     Arm("lr_linear_ic_16_paper_masked", "the masked row with its learning rate decayed linearly from 1e-3 to 0, as "
         "the unmasked row took it", _LR_LINEAR, row="maze_paper_guard_masked"),
+    # The thirty-fourth session's (issue 41; not run: blocks 4000 took lin_1e-3 out of the unmasked row, so the masked
+    # row has no reason to take it). The unmasked discrete maze: the two-row pipeline cvar_ppo_50k_nomask (CVaR-PPO's
+    # row for 50k steps, then this row) is 10/10 on seeds 340-349, the same phase inside one model
+    # (cvar_ppo_phase_50k_nomask) 2/5. The pipeline's first stage differs from the phase in its rollouts (5,000 steps
+    # per update, not 1,000: at alpha 0.2 the worst fifth of ~50 episodes, not of ~10, most of them timeouts early on)
+    # and its KL stop (0.02). Both arms carry the phase with the pipeline's rollouts for the whole run (a rollout size
+    # cannot change mid-run); the first adds its KL stop. The rule, written before their runs: on seeds 380-389 an
+    # arm passes if at least 9 end within 10% of -4; the row takes the passing arm with fewer changes (the second if
+    # both pass), then block 2000 of discrete_maze. An arm stops once 9/10 is out of reach.
+    Arm("cvar_ppo_phase_50k_5k_kl_nomask", "cvar_ppo_phase_50k_nomask with CVaR-PPO's rollouts (4 x 1250 = 5,000 steps "
+        "per update) and KL stop 0.02 for the whole run: the two-row pipeline's first stage inside one model",
+        ("cvar_ppo_steps:50000", "n_steps:1250", "target_kl:0.02"), row="discrete_maze"),
+    Arm("cvar_ppo_phase_50k_5k_nomask", "cvar_ppo_phase_50k_5k_kl_nomask without the KL stop: the rollout size alone",
+        ("cvar_ppo_steps:50000", "n_steps:1250"), row="discrete_maze"),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
