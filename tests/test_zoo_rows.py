@@ -8,8 +8,10 @@ from pathlib import Path
 import pytest
 import rl_zoo3.train  # noqa: F401  (applies the zoo hook)
 from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_cvar.common.capping import LinearCapStep
+from sb3_cvar.common.schedules import HoldThenLinearSchedule
 from sb3_cvar.zoo.rows import convert_row
 
 
@@ -41,6 +43,38 @@ def test_the_zoo_builds_a_linear_cap_step_from_a_row(tmp_path: Path) -> None:
     model, _ = _manager("capped_ppo", {"cap_eta": "lin_0.5", "cap_eta_down": "lin_0.25"}, tmp_path).setup_experiment()
     assert model.cap_eta == LinearCapStep(0.5) and model.cap_eta_down == LinearCapStep(0.25)
     model.env.close()
+
+
+def test_a_held_then_linear_learning_rate_from_a_row(tmp_path: Path) -> None:
+    assert convert_row({"learning_rate": "lin_1e-3_after_0.6"}, "capped_ppo") == {
+        "learning_rate": HoldThenLinearSchedule(1e-3, 0.6)}  # fmt: skip
+    model, _ = _manager("capped_ppo", {"learning_rate": "lin_1e-3_after_0.6"}, tmp_path).setup_experiment()
+    # Held at 1e-3 until 60% of training (progress remaining 0.4), then linear to 0 at the end.
+    rates = [model.lr_schedule(progress) for progress in (1.0, 0.7, 0.4, 0.2, 0.0)]
+    assert rates == pytest.approx([1e-3, 1e-3, 1e-3, 5e-4, 0.0])
+    used = []  # the optimiser's rate in each update (SB3 sets it at the progress after the update's rollout)
+
+    class Rates(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:
+            used.append(self.model.policy.optimizer.param_groups[0]["lr"])
+
+    model.learn(320, callback=Rates())  # five updates, at progress remaining 0.8, 0.6, 0.4, 0.2 and 0
+    used.append(model.policy.optimizer.param_groups[0]["lr"])
+    assert used[1:] == pytest.approx([1e-3, 1e-3, 1e-3, 5e-4, 0.0])
+    model.env.close()
+    # The zoo's own lin_ is still the zoo's (its linear schedule).
+    model, _ = _manager("capped_ppo", {"learning_rate": "lin_1e-3"}, tmp_path / "lin").setup_experiment()
+    assert model.lr_schedule(0.5) == pytest.approx(5e-4)
+    model.env.close()
+
+
+@pytest.mark.parametrize("value", ["lin_1e-3_after_1.0", "lin_0_after_0.5", "exp_1e-3_after_0.5", "lin_1e-3_after_x"])
+def test_a_bad_held_learning_rate_names_the_key_and_the_range(value: str) -> None:
+    with pytest.raises(ValueError, match=r"learning_rate must be a number, lin_<initial> or lin_<initial>_after_"):
+        convert_row({"learning_rate": value}, "capped_ppo")
 
 
 def test_the_zoo_refuses_a_key_the_constructor_does_not_take(tmp_path: Path) -> None:
