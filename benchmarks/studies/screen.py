@@ -289,6 +289,19 @@ ARMS: dict[str, Arm] = by_name(*(
         ("cvar_ppo_steps:50000", "n_steps:1250", "target_kl:0.02"), row="discrete_maze"),
     Arm("cvar_ppo_phase_50k_5k_nomask", "cvar_ppo_phase_50k_5k_kl_nomask without the KL stop: the rollout size alone",
         ("cvar_ppo_steps:50000", "n_steps:1250"), row="discrete_maze"),
+    # Also the thirty-fourth session's, for the next (written, not run; issue 41): the unmasked continuous-maze row's
+    # blocks disagree on its learning rate. At the constant 1e-3 (blocks 3000, 5000) the guard-avoiding runs drift
+    # late by several units at the reference guard (e.g. -7 at 800k to -14 at 1M steps) and the runs that start on the
+    # guard route (batch CVaR about -72 for 20-60 updates) leave it by 300k-650k steps; decayed linearly from the start
+    # (block 4000) the ends are tighter but three paper-guard runs never left that route (the rate 0.5e-3 to 0.8e-3
+    # while they were on it). Held at 1e-3 for the first 60%, then linear to 0 (lin_1e-3_after_0.6): the escape at
+    # the full rate, the decay for the end. The rule, written before its runs: the shared row takes it (then blocks
+    # of both guards) if on seeds 30-35 of each guard all twelve runs are guard-avoiding and each guard's mean is at
+    # least -7.0; it stops at the first run below -20.
+    *(Arm(f"lr_hold_0.6_ic_16_{guard}", "the unmasked row with its learning rate held at 1e-3 for 60% of training, "
+          "then decayed linearly to 0: the early escape at the full rate, against the late drift",
+          ("learning_rate:'lin_1e-3_after_0.6'",), row=row)
+      for guard, row in (("reference", "maze_reference_guard"), ("paper", "maze_paper_guard"))),
 ), *(
     # The twenty-fifth session's, issue 44 (the betting rows at 90% of the exact optimum): the rows' policy network
     # can hold the CVaR-optimal policy (results/betting_capacity.md), so the gap is in what training finds
