@@ -155,7 +155,7 @@ def history_markdown(history: pd.DataFrame) -> list[str]:
     :param history: :func:`summarise`'s table with ``every_block=True``.
     """
     lines = [
-        "## Every block of every row with a target",
+        "### Every block of every row with a target",
         "",
         "One line per block, in the order the blocks were started; *YAML row*: the hash of the row's YAML entry the",
         "block ran (`blocks.json`; equal hashes, equal settings). Each block is judged against the row's target as it",
