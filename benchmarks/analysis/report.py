@@ -44,6 +44,13 @@ def _selection(title: str, note: bool = True) -> list[str]:
     return [f"{SELECTION_HEADING}{title}", "", *([SELECTION_NOTE, ""] if note else [])]
 
 
+def _included(path: Path, demote: bool = True) -> list[str]:
+    """A generated Markdown file's lines for RESULTS.md: without its title and its generator comments, its ``## ``
+    headings one level down (``demote``)."""
+    body = [line for line in path.read_text().splitlines()[1:] if not line.startswith("<!--")]
+    return [f"#{line}" if demote and line.startswith("## ") else line for line in body]
+
+
 def _after_blank(body: list[str]) -> list[str]:
     """An included file's lines without their leading blank line (:func:`_selection` ends with one)."""
     return body[1:] if body[:1] == [""] else body
@@ -174,7 +181,7 @@ def write_results_md(
     evaluation = path.parent / "results" / "evaluation.md"
     lines += ["## Headline: fresh-seed evaluation blocks", ""]
     if evaluation.is_file():  # python -m benchmarks.evaluation.blocks collect: the only numbers this package claims
-        body = [line for line in evaluation.read_text().splitlines()[1:] if not line.startswith("<!--")]
+        body = _included(evaluation, demote=False)
         while body and not body[0].strip():
             body.pop(0)
         lines += body
@@ -182,17 +189,15 @@ def write_results_md(
         lines.append("No block has been run yet (`python -m benchmarks.evaluation.blocks run --rows ...`).")
     figures_md = path.parent / "results" / "paper_figures.md"
     if figures_md.is_file():  # python -m benchmarks.evaluation.paper_figures: the paper's panels, drawn from the blocks
-        body = [line for line in figures_md.read_text().splitlines()[1:] if not line.startswith("<!--")]
-        lines += ["", "## The paper's figures from fresh-seed blocks", *body]
+        lines += ["", "## The paper's figures from fresh-seed blocks", *_included(figures_md, demote=False)]
     anchor = path.parent / "results" / "anchor.md"
     if anchor.is_file():  # python -m benchmarks.anchor collect: the paper's code beside ours, same row, same seeds
-        body = [f"#{line}" if line.startswith("## ") else line for line in anchor.read_text().splitlines()[1:]]
-        lines += ["", *_selection("the anchor, the paper's code and ours on the continuous maze"), *_after_blank(body)]
+        body = _after_blank(_included(anchor))
+        lines += ["", *_selection("the anchor, the paper's code and ours on the continuous maze"), *body]
     screens = path.parent / "results" / "screens.md"
     if screens.is_file():  # python -m benchmarks.studies.screen collect: every arm tried on each row, with its seeds
-        body = [f"#{line}" if line.startswith("## ") else line for line in screens.read_text().splitlines()[1:]]
-        body = [line for line in body if not line.startswith("<!--")]
-        lines += ["", *_selection("every screen, by evaluation row"), *_after_blank(_after_blank(body))]
+        body = _after_blank(_after_blank(_included(screens)))  # the blank lines around its generator comment
+        lines += ["", *_selection("every screen, by evaluation row"), *body]
     lines += [
         "",
         *_selection("final CVaR per (env, algorithm, minimum cap)", note=False),
@@ -228,15 +233,13 @@ def write_results_md(
     study = path.parent / "results" / "study.md"
     if study.is_file():
         # The study's own generated tables (per env, which seeds reach which threshold), under one heading.
-        body = study.read_text().splitlines()[1:]
         findings = path.parent / "study_findings.md"  # the one hand-written part: what the tables mean
         notes = findings.read_text().splitlines() if findings.is_file() else []
         lines += ["", *_selection("the training study (issue 9)"), *notes]
-        lines += [f"#{line}" if line.startswith("## ") else line for line in body]
+        lines += _included(study)
     tuning = path.parent / "results" / "tuning.md"
     if tuning.is_file():  # the CVaR tuning run's own generated table (python -m benchmarks.studies.tuning)
-        body = tuning.read_text().splitlines()[1:]
-        body = [f"#{line}" if line.startswith("## ") else line for line in _after_blank(body)]
+        body = _after_blank(_included(tuning))
         lines += ["", *_selection("CVaR tuning with RL Zoo's -optimize (issue 12)"), *body]
     lines += [
         "",

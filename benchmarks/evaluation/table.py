@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -15,7 +16,7 @@ import pandas as pd
 from benchmarks.analysis.summary import over_seeds
 from benchmarks.evaluation.rows import FIGURE_LINE, ROWS
 
-__all__ = ["format_mean", "headline_markdown", "history_markdown", "summarise"]
+__all__ = ["format_mean", "headline_markdown", "history_markdown", "latest_of", "summarise"]
 
 
 def summarise(evaluation: pd.DataFrame, manifest: Sequence[dict], every_block: bool = False) -> pd.DataFrame:
@@ -114,6 +115,22 @@ def format_mean(mean: float, half: float) -> str:
     return f"{mean:.2f}" if math.isfinite(mean) else ""
 
 
+def _exact_cell(r: Any) -> str:
+    """:return: A table line's ``exact final / greedy / best model`` cell (``""`` without exact values)."""
+    if not math.isfinite(r.exact_final_mean):
+        return ""
+    greedy = f"{r.exact_greedy_mean:.2f}" if math.isfinite(r.exact_greedy_mean) else "—"
+    return f"{r.exact_final_mean:.2f} / {greedy} / {r.exact_best_model_mean:.2f}"
+
+
+def latest_of(history: pd.DataFrame) -> pd.DataFrame:
+    """
+    :param history: :func:`summarise`'s table with ``every_block=True``.
+    :return: Its headline table (each row's latest block), as :func:`summarise` without it gives it.
+    """
+    return history.drop_duplicates("row", keep="last").reset_index(drop=True)
+
+
 def headline_markdown(table: pd.DataFrame) -> list[str]:
     """
     The headline table as Markdown lines (for ``results/evaluation.md`` and ``RESULTS.md``).
@@ -135,10 +152,7 @@ def headline_markdown(table: pd.DataFrame) -> list[str]:
     ]
     for r in table.itertuples():
         interval = f"{r.wilson_low:.2f}-{r.wilson_high:.2f}" if math.isfinite(r.wilson_low) else ""
-        mean = format_mean(r.mean, r.mean_ci95)
-        greedy = f"{r.exact_greedy_mean:.2f}" if math.isfinite(r.exact_greedy_mean) else "—"
-        exact = (f"{r.exact_final_mean:.2f} / {greedy} / {r.exact_best_model_mean:.2f}"
-                 if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
+        mean, exact = format_mean(r.mean, r.mean_ci95), _exact_cell(r)
         lines.append(
             f"| {r.row} | {r.env} | {r.algo} | {r.variant} | {r.block} ({r.runs_done} done) | {r.criterion} | "
             f"{r.successes}/{r.n} | {interval} | {mean} | {r.per_seed} | {exact} | {r.target} | {r.target_met} | "
@@ -167,9 +181,6 @@ def history_markdown(history: pd.DataFrame) -> list[str]:
     for r in history.itertuples():
         if r.target == FIGURE_LINE:
             continue
-        greedy = f"{r.exact_greedy_mean:.2f}" if math.isfinite(r.exact_greedy_mean) else "—"
-        exact = (f"{r.exact_final_mean:.2f} / {greedy} / {r.exact_best_model_mean:.2f}"
-                 if math.isfinite(r.exact_final_mean) else "")  # fmt: skip
         lines.append(f"| {r.row} | {r.block} ({r.runs_done} done) | `{r.yaml_hash}` | {r.successes}/{r.n} | "
-                     f"{format_mean(r.mean, r.mean_ci95)} | {r.per_seed} | {exact} | {r.target_met} |")  # fmt: skip
+                     f"{format_mean(r.mean, r.mean_ci95)} | {r.per_seed} | {_exact_cell(r)} | {r.target_met} |")  # fmt: skip
     return lines

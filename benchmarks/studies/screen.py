@@ -500,12 +500,13 @@ def screens_markdown(summary: pd.DataFrame) -> str:
                   "|---|---|---|---|---|---|" + ("---|" if exact else "")]  # fmt: skip
         arms = sorted(runs["arm"].unique(), key=lambda arm: order.get(arm, len(order)))
         for arm in arms:
-            line = over_seeds(runs[runs["arm"] == arm].sort_values("seed"), "last10_batch_cvar", success="success")
+            arm_runs = runs[runs["arm"] == arm].sort_values("seed")
+            line = over_seeds(arm_runs, "last10_batch_cvar", success="success")
             purpose = ARMS[arm].purpose.replace("|", "/") if arm in ARMS else "—"
             cells = [f"`{arm}`", purpose, seed_ranges(line.seeds), f"{line.successes}/{line.judged}",
                      f"{line.mean:.2f}", line.per_seed(digits=2)]  # fmt: skip
             if exact:
-                cells.append(f"{runs.loc[runs['arm'] == arm, 'exact_cvar_final'].mean():.2f}")
+                cells.append(f"{arm_runs['exact_cvar_final'].mean():.2f}")
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -117,6 +117,7 @@ def test_every_block_of_a_row_is_judged_and_listed() -> None:
     # The latest-block table is the history's last line of each row.
     latest = evaluation_table.summarise(runs, manifest)
     assert latest.drop(columns="yaml_hash").equals(history.iloc[[1, 2]].reset_index(drop=True).drop(columns="yaml_hash"))
+    assert evaluation_table.latest_of(history).equals(latest)
     lines = evaluation_table.history_markdown(history)
     body = [line for line in lines if line.startswith("| discrete")]  # a figure's line is left out
     assert body == ["| discrete_maze_masked | 1000 (10/10 done) | `aaa` | 0/10 | -40.00 ± 0.00 | " + " ".join(
